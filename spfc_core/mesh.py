@@ -224,7 +224,7 @@ def _parse_with_trimesh(data: bytes, ext: str, path: Path) -> tuple[FloatArray, 
 
 def _warn(source: str, message: str) -> None:
     full = f"{source}: {message}"
-    log.warning(full)
+    log.debug(full)
     warnings.warn(full, MeshWarning, stacklevel=3)
 
 

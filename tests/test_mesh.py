@@ -1,0 +1,232 @@
+import gzip
+import warnings
+
+import numpy as np
+import pytest
+import trimesh
+
+from spfc_core import MeshError, MeshWarning, Shape, load_mesh, normalize_together
+from tests.meshgen import grid, icosphere, write_off
+
+
+@pytest.fixture
+def tetra():
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], dtype=float)
+    f = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+    return v, f
+
+
+def _roundtrip(tmp_path, suffix, v, f):
+    m = trimesh.Trimesh(v, f, process=False)
+    path = tmp_path / f"mesh{suffix}"
+    m.export(path)
+    return path
+
+
+@pytest.mark.parametrize("suffix", [".off", ".ply", ".obj", ".stl"])
+def test_formats_keep_vertex_order(tmp_path, suffix):
+    src = icosphere(2)
+    rng = np.random.default_rng(0)
+    perm = rng.permutation(src.n_vertices)
+    inv = np.argsort(perm)
+    v, f = src.vertices[perm], inv[src.faces]
+    path = _roundtrip(tmp_path, suffix, v, f)
+    shape = load_mesh(path)
+    assert shape.n_vertices == len(v)
+    if suffix == ".stl":
+        # STL stores a soup: corners are merged by first occurrence in face order.
+        first_seen = np.unique(f.ravel(), return_index=True)[1]
+        order = f.ravel()[np.sort(first_seen)]
+        np.testing.assert_allclose(shape.vertices, v[order], atol=1e-5)
+    else:
+        np.testing.assert_allclose(shape.vertices, v, atol=1e-6)
+        np.testing.assert_array_equal(shape.faces, f)
+
+
+def test_gzip_and_name(tmp_path, tetra):
+    v, f = tetra
+    write_off(tmp_path / "t.off", v, f)
+    data = (tmp_path / "t.off").read_bytes()
+    (tmp_path / "t.off.gz").write_bytes(gzip.compress(data))
+    s = load_mesh(tmp_path / "t.off.gz")
+    assert s.name == "t"
+    np.testing.assert_allclose(s.vertices, v)
+
+
+def test_empty_file(tmp_path):
+    p = tmp_path / "empty.off"
+    p.write_text("")
+    with pytest.raises(MeshError, match="empty.off: file is empty"):
+        load_mesh(p)
+
+
+@pytest.mark.parametrize(
+    "content, message",
+    [
+        ("hello world\n", "not an OFF file"),
+        ("OFF\n3 1 0\n0 0 0\n1 0 0\n", "truncated"),
+        ("OFF\nx y 0\n", "not integers"),
+        ("OFF\n3 1 0\n0 0 0\n1 0 a\n0 1 0\n3 0 1 2\n", "non-numeric"),
+        ("OFF\n0 0 0\n", "empty"),
+    ],
+)
+def test_unparsable_off(tmp_path, content, message):
+    p = tmp_path / "bad.off"
+    p.write_text(content)
+    with pytest.raises(MeshError, match=message) as err:
+        load_mesh(p)
+    assert "bad.off" in str(err.value)
+
+
+def test_garbage_binary_ply(tmp_path):
+    p = tmp_path / "bad.ply"
+    p.write_bytes(b"\x00\x01garbage" * 50)
+    with pytest.raises(MeshError, match="bad.ply"):
+        load_mesh(p)
+
+
+def test_missing_file_and_bad_suffix(tmp_path):
+    with pytest.raises(MeshError, match="does not exist"):
+        load_mesh(tmp_path / "nope.off")
+    p = tmp_path / "x.xyz"
+    p.write_text("1 2 3")
+    with pytest.raises(MeshError, match="unsupported mesh format"):
+        load_mesh(p)
+
+
+def test_quads_are_triangulated_with_warning(tmp_path):
+    v = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float)
+    write_off(tmp_path / "q.off", v, [[0, 1, 2, 3]])
+    with pytest.warns(MeshWarning, match="triangulated 1 non-triangle"):
+        s = load_mesh(tmp_path / "q.off")
+    assert s.n_faces == 2
+    assert s.area == pytest.approx(1.0)
+
+
+def test_nan_coordinates(tmp_path, tetra):
+    v, f = tetra
+    v = v.copy()
+    v[2, 1] = np.nan
+    write_off(tmp_path / "n.off", v, f)
+    with pytest.raises(MeshError, match=r"n.off: 1 vertices have NaN or inf.*\[2\]"):
+        load_mesh(tmp_path / "n.off")
+    v[2, 1] = np.inf
+    with pytest.raises(MeshError, match="NaN or inf"):
+        Shape.from_arrays(v, f)
+
+
+def test_face_index_out_of_range(tmp_path, tetra):
+    v, f = tetra
+    f = f.copy()
+    f[1, 2] = 7
+    write_off(tmp_path / "o.off", v, f)
+    with pytest.raises(MeshError, match=r"outside \[0, 3\].*face 1"):
+        load_mesh(tmp_path / "o.off")
+    f[1, 2] = -1
+    with pytest.raises(MeshError, match="outside"):
+        Shape.from_arrays(v, f)
+
+
+def test_zero_area_faces_dropped(tetra):
+    v, f = tetra
+    v = np.vstack([v, [[2, 0, 0], [3, 0, 0]]])
+    f = np.vstack([f, [[1, 4, 5]], [[0, 0, 1]]])
+    with pytest.warns(MeshWarning, match="dropped 2 zero-area faces"):
+        s = Shape.from_arrays(v, f)
+    assert s.n_faces == 4
+    assert s.n_vertices == 4  # vertices 4, 5 became unreferenced and were removed
+
+
+def test_duplicate_faces_and_unreferenced_vertices(tetra):
+    v, f = tetra
+    v2 = np.vstack([[[9, 9, 9]], v])  # unreferenced vertex at file index 0
+    f2 = np.vstack([f + 1, (f[:1] + 1)[:, ::-1]])
+    with warnings.catch_warnings(record=True) as rec:
+        warnings.simplefilter("always")
+        s = Shape.from_arrays(v2, f2)
+    msgs = " ".join(str(w.message) for w in rec)
+    assert "dropped 1 duplicate faces" in msgs
+    assert "removed 1 vertices that no face references" in msgs
+    assert s.n_vertices == 4 and s.n_faces == 4
+    np.testing.assert_array_equal(s.vertex_ids, [1, 2, 3, 4])
+    np.testing.assert_array_equal(s.to_file_index([0, 3, -1]), [1, 4, -1])
+    np.testing.assert_array_equal(s.from_file_index([0, 1, 4, -1]), [-1, 0, 3, -1])
+
+
+def test_nonmanifold_edges_warn_and_operators_work():
+    # Three triangles sharing the edge (0, 1), plus a closed-ish fan to make it a real mesh.
+    v = np.array([[0, 0, 0], [1, 0, 0], [0.5, 1, 0], [0.5, -1, 0], [0.5, 0, 1]], float)
+    f = np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4]])
+    with pytest.warns(MeshWarning, match="1 non-manifold edges"):
+        s = Shape.from_arrays(v, f)
+    L = s.stiffness
+    assert np.allclose(L.sum(axis=1), 0)
+    assert np.allclose((L - L.T).toarray(), 0)
+    evals = np.linalg.eigvalsh(L.toarray())
+    assert evals.min() > -1e-12
+
+
+def test_several_components_warn_and_spectrum():
+    a = icosphere(2)
+    b = icosphere(2).vertices + [3.0, 0, 0]
+    v = np.vstack([a.vertices, b])
+    f = np.vstack([a.faces, a.faces + a.n_vertices])
+    with pytest.warns(MeshWarning, match="2 connected components"):
+        s = Shape.from_arrays(v, f)
+    assert s.n_components == 2
+    evals, evecs = s.eigenpairs(10)
+    assert np.all(np.isfinite(evecs))
+    assert np.sum(evals < 1e-8) == 2  # one constant per component
+    assert evals[2] == pytest.approx(2.0, rel=0.05)
+
+
+def test_k_too_large():
+    s = grid(5)
+    with pytest.raises(MeshError, match="mesh too small for k = 40 neumann .* 25 vertices.*k = 23"):
+        s.eigenpairs(40)
+    with pytest.raises(MeshError, match="9 interior vertices"):
+        s.dirichlet_eigenpairs(9)
+
+
+def test_shape_properties():
+    s = grid(11, size=2.0)
+    assert s.area == pytest.approx(4.0)
+    assert s.mass.sum() == pytest.approx(4.0)
+    assert len(s.boundary_vertices) == 40
+    assert len(s.interior_vertices) == 81
+    assert len(s.boundary_loops) == 1 and len(s.boundary_loops[0]) == 40
+    loop = s.boundary_loops[0]
+    # consecutive loop vertices are joined by boundary edges
+    edges = {tuple(e) for e in s.boundary_edges.tolist()}
+    for a, b in zip(loop, np.roll(loop, -1), strict=True):
+        assert (min(a, b), max(a, b)) in edges
+    assert s.n_components == 1
+    assert np.allclose(s.vertex_normals[:, 2], 1.0)
+    sphere = icosphere(2)
+    assert len(sphere.boundary_vertices) == 0 and sphere.boundary_loops == []
+
+
+def test_grow_and_submesh():
+    s = grid(11)
+    mask = np.zeros(s.n_vertices, bool)
+    mask[60] = True
+    assert s.grow(mask, 1).sum() == 7  # centre + 6 neighbours of the diagonal triangulation
+    sub, kept = s.submesh(s.vertices[:, 0] <= 0.5 + 1e-9)
+    np.testing.assert_allclose(sub.vertices, s.vertices[kept])
+    assert sub.area == pytest.approx(0.5)
+
+
+def test_normalize_together_uses_full_area_for_all():
+    full = icosphere(2, radius=10.0)
+    part, _ = full.submesh(full.vertices[:, 2] > 0)
+    nf, (npart,), factor = normalize_together(full, [part])
+    assert nf.area == pytest.approx(1.0)
+    assert factor == pytest.approx(1 / np.sqrt(full.area))
+    assert npart.area == pytest.approx(part.area / full.area)
+    assert npart.area < 0.6  # not normalised by its own area
+
+
+def test_arrays_are_read_only():
+    s = grid(4)
+    with pytest.raises(ValueError):
+        s.vertices[0, 0] = 1.0
