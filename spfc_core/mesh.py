@@ -119,11 +119,9 @@ def _parse_off(data: bytes, path: Path) -> tuple[FloatArray, list]:
         text = data.decode("utf-8", errors="strict")
     except UnicodeDecodeError:
         raise MeshError(path, "not a text OFF file (binary OFF is not supported)") from None
-    lines = []
-    for raw in text.splitlines():
-        line = raw.split("#", 1)[0].strip()
-        if line:
-            lines.append(line)
+    if "#" in text:
+        text = "\n".join(raw.split("#", 1)[0] for raw in text.splitlines())
+    lines = [ln for ln in map(str.strip, text.splitlines()) if ln]
     if not lines:
         raise MeshError(path, "file is empty")
     head = lines[0].split()
@@ -279,7 +277,9 @@ def validate_arrays(
             raise MeshError(source, "all faces have zero area")
     # Duplicate faces (same vertex set, any orientation).
     key = np.sort(faces, axis=1)
-    _, first = np.unique(key, axis=0, return_index=True)
+    flat = (key[:, 0] * nv + key[:, 1]) * nv + key[:, 2]  # exact for nv < 2**21
+    _, first = np.unique(flat if nv < 2**21 else key, axis=0 if nv >= 2**21 else None,
+                         return_index=True)
     if len(first) < len(faces):
         _warn(source, f"dropped {len(faces) - len(first)} duplicate faces")
         faces = faces[np.sort(first)]
@@ -492,7 +492,9 @@ class Shape:
         f = self.faces
         e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
         e.sort(axis=1)
-        edges, counts = np.unique(e, axis=0, return_counts=True)
+        n = np.int64(self.n_vertices)
+        keys, counts = np.unique(e[:, 0] * n + e[:, 1], return_counts=True)
+        edges = np.stack([keys // n, keys % n], axis=1)
         return edges, counts
 
     @property
