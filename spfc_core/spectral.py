@@ -13,6 +13,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 from numpy.typing import NDArray
+from threadpoolctl import threadpool_limits
 
 from .errors import MeshError
 
@@ -123,7 +124,10 @@ def laplacian_eigenpairs(
     op = sla.LinearOperator(shifted.shape, matvec=lu.solve, dtype=np.float64)
     ncv = min(A.shape[0] - 1, max(2 * k + 1, k + 32))
     v0 = np.sqrt(m / a)
-    mu, y = sla.eigsh(op, k=k, which="LA", ncv=ncv, tol=tol, v0=v0)
+    # ARPACK's level-2 BLAS gains nothing from threads here, and an oversubscribed OpenBLAS
+    # pool made the same solve 6x slower on a loaded 2-core machine (2.6 s vs 16 s).
+    with threadpool_limits(limits=1, user_api="blas"):
+        mu, y = sla.eigsh(op, k=k, which="LA", ncv=ncv, tol=tol, v0=v0)
     order = np.argsort(-mu)
     evals = 1.0 / mu[order] + UNIT_AREA_SHIFT
     evals = np.clip(evals, 0.0, None) / a
