@@ -1,0 +1,201 @@
+"""``spfc-gui`` entry point: parse arguments, load the problem, show the window.
+
+Examples
+--------
+::
+
+    spfc-gui full.off part_0.off part_1.off
+    spfc-gui --demo
+    spfc-gui --demo --screenshot window.png --quit     # e.g. under xvfb-run
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import sys
+import time
+from pathlib import Path
+
+from spfc_core import MeshError
+
+EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
+
+_SOURCE_DEMO = Path(__file__).resolve().parent.parent / "assets" / "demo"
+
+
+def demo_dirs() -> list[Path]:
+    """Folders searched for the demo: the installed ``spfc_assets`` package, then the checkout.
+
+    ``pyproject.toml`` installs the repository's ``assets/`` folder as the package
+    ``spfc_assets`` (with ``demo/*`` as package data), so the demo ships with ``pip install .``;
+    a plain source checkout falls back to ``<repo>/assets/demo``.
+    """
+    dirs = []
+    try:
+        import spfc_assets
+
+        dirs.append(Path(spfc_assets.__file__).resolve().parent / "demo")
+    except ImportError:
+        pass
+    if _SOURCE_DEMO not in dirs:
+        dirs.append(_SOURCE_DEMO)
+    return dirs
+
+
+def _natural_key(path: Path) -> list:
+    return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", path.name)]
+
+
+def find_demo() -> tuple[Path, list[Path]]:
+    """Locate the bundled demo problem.
+
+    Returns
+    -------
+    full : Path
+        ``full.off``.
+    parts : list of Path
+        ``part_*.off`` in natural order (``part_2`` before ``part_10``).
+
+    Raises
+    ------
+    FileNotFoundError
+        If no folder of :func:`demo_dirs` holds ``full.off`` and at least one part.
+    """
+    folders = demo_dirs()
+    for folder in folders:
+        parts = sorted(folder.glob("part_*.off"), key=_natural_key)
+        if (folder / "full.off").is_file() and parts:
+            return folder / "full.off", parts
+    where = " or ".join(str(d) for d in folders)
+    raise FileNotFoundError(f"demo meshes not found (full.off and part_*.off in {where})")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Command-line parser of ``spfc-gui``."""
+    parser = argparse.ArgumentParser(
+        prog="spfc-gui",
+        description="Show a full shape and its parts (SPFC multi-part shape matching).",
+    )
+    parser.add_argument("full", nargs="?", metavar="FULL", help="full shape mesh file")
+    parser.add_argument("parts", nargs="*", metavar="PART", help="part mesh files")
+    parser.add_argument("--demo", action="store_true", help="load the bundled demo problem")
+    parser.add_argument("--screenshot", metavar="PATH", type=Path,
+                        help="save a PNG of the window after the first render")
+    parser.add_argument("--quit", action="store_true",
+                        help="exit after showing the window (and writing --screenshot)")
+    return parser
+
+
+def _inputs(args: argparse.Namespace, parser: argparse.ArgumentParser) -> list[Path]:
+    if args.demo:
+        if args.full:
+            parser.error("--demo cannot be combined with FULL/PART files")
+        full, parts = find_demo()
+        return [full, *parts]
+    return [Path(p) for p in ([args.full] if args.full else []) + args.parts]
+
+
+def _display_problem() -> str | None:
+    """Why Qt cannot open a window here, or ``None`` (checked before Qt would abort)."""
+    if not sys.platform.startswith("linux") or os.environ.get("QT_QPA_PLATFORM"):
+        return None
+    if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
+        return None
+    return ("no display (DISPLAY is not set); run under a desktop session or "
+            'e.g. xvfb-run -a -s "-screen 0 1600x1200x24" spfc-gui ...')
+
+
+def _wait_exposed(window, timeout_s: float = 10.0) -> None:
+    """Process events until the window is on screen (or the timeout passes)."""
+    from PySide6.QtWidgets import QApplication
+
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        QApplication.processEvents()
+        handle = window.windowHandle()
+        if handle is not None and handle.isExposed():
+            break
+        time.sleep(0.01)
+    QApplication.processEvents()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run ``spfc-gui``.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Arguments without the program name; ``sys.argv[1:]`` by default.
+
+    Returns
+    -------
+    int
+        0 on success, 1 when no window can be shown or the screenshot fails, 2 for bad input
+        files in ``--quit`` mode (the message goes to stderr).
+    """
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        paths = _inputs(args, parser)
+    except FileNotFoundError as exc:
+        print(f"spfc-gui: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    problem = _display_problem()
+    if problem:
+        print(f"spfc-gui: {problem}", file=sys.stderr)
+        return EXIT_FAILURE
+    return _run(args, paths)
+
+
+def _run(args: argparse.Namespace, paths: list[Path]) -> int:
+    from PySide6.QtCore import QTimer
+    from PySide6.QtWidgets import QApplication
+
+    from .main_window import MainWindow
+    from .model import ProblemModel, load_shapes
+
+    app = QApplication.instance() or QApplication([sys.argv[0] if sys.argv else "spfc-gui"])
+    app.setApplicationName("SPFC")
+    model = ProblemModel()
+    error = None
+    try:
+        shapes, notes = load_shapes(paths)
+    except MeshError as exc:
+        if args.quit:
+            print(f"spfc-gui: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        shapes, notes, error = [], [], str(exc)
+    if shapes:
+        model.set_problem(shapes[0], shapes[1:])
+    window = MainWindow(model)
+    window.show()
+    _wait_exposed(window)
+    window.render_all()
+    if notes:
+        window.statusBar().showMessage("; ".join(notes), 15000)
+    code = _screenshot(window, args.screenshot) if args.screenshot else EXIT_OK
+    if args.quit:
+        window.close()
+        window.deleteLater()
+        app.processEvents()
+        return code
+    if error:
+        QTimer.singleShot(0, lambda: window.show_error("Cannot load mesh", error))
+    app.exec()
+    return code
+
+
+def _screenshot(window, path: Path) -> int:
+    try:
+        saved = window.save_screenshot(path)
+    except OSError as exc:
+        print(f"spfc-gui: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    window.statusBar().showMessage(f"Saved {saved}", 8000)
+    return EXIT_OK
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,265 @@
+"""Basic GUI tests: window, views, screenshots, bad files, closing, ``spfc-gui`` CLI.
+
+Tests marked ``gui`` need real rendering (Xvfb); conftest skips them without a display. The
+others only exercise logic and also run on Qt's offscreen platform.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PySide6.QtGui import QImage
+from PySide6.QtWidgets import QFileDialog, QMessageBox
+
+from spfc_core import load_mesh
+from spfc_gui import palette
+from spfc_gui.app import build_parser, find_demo, main
+from spfc_gui.main_window import MainWindow
+from spfc_gui.model import ProblemModel, load_shapes
+
+from .meshgen import icosphere, write_off
+
+pytestmark = pytest.mark.timeout(180)
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+MIN_VARIANCE = 50.0  # pixel variance (0..255 scale) of a window that shows shaded meshes
+
+
+# ---- fixtures ------------------------------------------------------------------------------
+
+
+@pytest.fixture
+def demo_paths() -> tuple[Path, list[Path]]:
+    """The bundled demo; the skip is only for assets that are not generated yet."""
+    try:
+        return find_demo()
+    except FileNotFoundError as exc:
+        pytest.skip(f"demo assets missing: {exc}")
+
+
+@pytest.fixture
+def small_problem(tmp_path: Path) -> tuple[Path, list[Path]]:
+    """A full icosphere and two caps of it, written as OFF files."""
+    full = icosphere(subdivisions=2)
+    z = full.vertices[:, 2]
+    paths = [tmp_path / "full.off"]
+    write_off(paths[0], full.vertices, full.faces)
+    for i, mask in enumerate([z > 0.3, z < -0.3]):
+        part, _ = full.submesh(mask)
+        paths.append(tmp_path / f"part_{i}.off")
+        write_off(paths[-1], part.vertices, part.faces)
+    return paths[0], paths[1:]
+
+
+@pytest.fixture
+def bad_mesh(tmp_path: Path) -> Path:
+    path = tmp_path / "broken.off"
+    path.write_text("OFF\n3 1 0\n0 0 0\n1 0 0\n")  # truncated: 2 of 3 vertices, no face
+    return path
+
+
+@pytest.fixture
+def errors(monkeypatch: pytest.MonkeyPatch) -> list[tuple[str, str]]:
+    """Record QMessageBox.critical calls instead of opening modal dialogs."""
+    calls: list[tuple[str, str]] = []
+
+    def fake_critical(parent, title, text, *args, **kwargs):
+        calls.append((title, text))
+        return QMessageBox.StandardButton.Ok
+
+    monkeypatch.setattr(QMessageBox, "critical", staticmethod(fake_critical))
+    return calls
+
+
+def _show(qtbot, full: Path | None, parts: list[Path]) -> MainWindow:
+    model = ProblemModel()
+    if full is not None:
+        shapes, _ = load_shapes([full, *parts])
+        model.set_problem(shapes[0], shapes[1:])
+    window = MainWindow(model)
+    qtbot.addWidget(window)
+    with qtbot.waitExposed(window):
+        window.show()
+    window.render_all()
+    return window
+
+
+def _to_array(image: QImage) -> np.ndarray:
+    """(h, w, 3) uint8 copy of a QImage."""
+    image = image.convertToFormat(QImage.Format.Format_RGB888)
+    h, w, bpl = image.height(), image.width(), image.bytesPerLine()
+    buf = np.frombuffer(image.constBits(), dtype=np.uint8, count=h * bpl).reshape(h, bpl)
+    return buf[:, : w * 3].reshape(h, w, 3).copy()
+
+
+def _n_colors(pixels: np.ndarray) -> int:
+    return len(np.unique(pixels.reshape(-1, 3), axis=0))
+
+
+def _view_pixels(window: MainWindow, grab: np.ndarray, view) -> np.ndarray:
+    """Crop of the window grab covering one view's 3D widget."""
+    widget = view.plotter
+    top_left = widget.mapTo(window, widget.rect().topLeft())
+    ratio = grab.shape[1] / window.width()
+    x0, y0 = int(top_left.x() * ratio), int(top_left.y() * ratio)
+    x1, y1 = x0 + int(widget.width() * ratio), y0 + int(widget.height() * ratio)
+    return grab[y0:y1, x0:x1]
+
+
+def _assert_not_blank(pixels: np.ndarray, what: str) -> None:
+    assert pixels.size, f"{what}: empty image"
+    assert pixels.astype(np.float64).var() > MIN_VARIANCE, f"{what}: looks blank (low variance)"
+    assert _n_colors(pixels) > 2, f"{what}: only {_n_colors(pixels)} distinct colours"
+
+
+def _foreground(pixels: np.ndarray) -> np.ndarray:
+    """Pixels that differ from the view background, (m, 3) float."""
+    bg = np.array([int(palette.BACKGROUND[i : i + 2], 16) for i in (1, 3, 5)], dtype=np.float64)
+    px = pixels.reshape(-1, 3).astype(np.float64)
+    return px[np.abs(px - bg).sum(axis=1) > 40]
+
+
+# ---- logic (run with or without a display) -------------------------------------------------
+
+
+def test_palette_colours_are_distinct() -> None:
+    colours = [palette.part_color(i) for i in range(len(palette.PART_COLORS))]
+    assert len(set(colours)) == len(colours)
+    assert palette.FULL_COLOR not in colours
+    assert palette.part_color(len(colours)) == colours[0]
+    with pytest.raises(ValueError):
+        palette.part_color(-1)
+
+
+def test_model_signals(qtbot, small_problem) -> None:
+    full_path, part_paths = small_problem
+    shapes, _ = load_shapes([full_path, *part_paths])
+    model = ProblemModel()
+    with qtbot.waitSignal(model.full_changed) as sig:
+        model.set_full(shapes[0])
+    assert sig.args == [shapes[0]]
+    with qtbot.waitSignals([model.parts_changed, model.changed]):
+        model.add_parts(shapes[1:])
+    assert model.parts == tuple(shapes[1:])
+    assert f"{shapes[0].n_vertices:,} vertices" in model.summary()
+
+
+def test_window_shows_one_view_per_shape(qtbot, small_problem) -> None:
+    full_path, part_paths = small_problem
+    window = _show(qtbot, full_path, part_paths)
+    views = window.shape_views
+    assert len(views) == 1 + len(part_paths)
+    for view, path in zip(views, [full_path, *part_paths], strict=True):
+        expected = load_mesh(path).n_vertices
+        assert view.n_points == expected
+        assert window.model.full is not None
+        assert view.plotter.mesh.n_points == expected
+    colours = [v.color for v in window.parts_grid.views]
+    assert colours == [palette.part_color(i) for i in range(len(part_paths))]
+    status = window.counts_label.text()
+    assert f"{load_mesh(full_path).n_vertices:,} vertices" in status
+
+
+def test_bad_mesh_shows_error_and_app_stays_usable(qtbot, small_problem, bad_mesh, errors,
+                                                   monkeypatch) -> None:
+    full_path, part_paths = small_problem
+    window = _show(qtbot, None, [])
+    # via the menu action, with the file dialog answered by a monkeypatch
+    monkeypatch.setattr(QFileDialog, "getOpenFileName",
+                        staticmethod(lambda *a, **k: (str(bad_mesh), "")))
+    window.action_open_full.trigger()
+    assert len(errors) == 1
+    title, text = errors[0]
+    assert "broken.off" in text and "truncated" in text
+    assert "Traceback" not in text
+    assert window.model.full is None
+    # still usable: a good file loads, a list with a bad part adds nothing
+    assert window.open_full(full_path)
+    assert window.full_view.n_points == load_mesh(full_path).n_vertices
+    assert not window.add_parts([part_paths[0], bad_mesh])
+    assert len(errors) == 2 and window.model.n_parts == 0
+    assert window.add_parts(part_paths)
+    assert len(window.parts_grid.views) == len(part_paths)
+
+
+def test_close_releases_every_plotter(qtbot, small_problem) -> None:
+    full_path, part_paths = small_problem
+    window = _show(qtbot, full_path, part_paths)
+    plotters = [v.plotter for v in window.shape_views]
+    assert window.close()
+    assert all(p._closed for p in plotters)
+    window.close_plotters()  # idempotent
+    shapes, _ = load_shapes(part_paths)
+    window.model.add_parts(shapes)  # the closed window no longer observes the model
+
+
+def test_cli_parser_and_bad_file(bad_mesh, capsys) -> None:
+    with pytest.raises(SystemExit):
+        main(["--demo", str(bad_mesh)])
+    args = build_parser().parse_args(["full.off", "a.off", "b.off", "--quit"])
+    assert args.full == "full.off" and args.parts == ["a.off", "b.off"] and args.quit
+    assert main([str(bad_mesh), "--quit"]) == 2
+    err = capsys.readouterr().err
+    assert "broken.off" in err and "Traceback" not in err
+
+
+# ---- real rendering (Xvfb) -----------------------------------------------------------------
+
+
+@pytest.mark.gui
+def test_window_grab_is_not_blank(qtbot, small_problem) -> None:
+    full_path, part_paths = small_problem
+    window = _show(qtbot, full_path, part_paths)
+    grab = _to_array(window.grab().toImage())
+    _assert_not_blank(grab, "window grab")
+    for view in window.shape_views:
+        pixels = _view_pixels(window, grab, view)
+        _assert_not_blank(pixels, f"view {view.shape.name}")
+        fg = _foreground(pixels)
+        assert len(fg) > 0.02 * pixels.shape[0] * pixels.shape[1], f"{view.shape.name}: no mesh"
+        # the view is drawn in its own colour: same dominant channel order as the palette
+        want = np.array(palette.hex_to_rgb(view.color))
+        got = np.median(fg, axis=0)
+        assert np.argmax(got) == np.argmax(want), (view.shape.name, got, want)
+
+
+@pytest.mark.gui
+def test_screenshot_action_writes_png(qtbot, small_problem, tmp_path, monkeypatch) -> None:
+    full_path, part_paths = small_problem
+    window = _show(qtbot, full_path, part_paths)
+    target = tmp_path / "shot.png"
+    monkeypatch.setattr(QFileDialog, "getSaveFileName",
+                        staticmethod(lambda *a, **k: (str(target), "")))
+    window.action_save_screenshot.trigger()
+    assert target.read_bytes()[:8] == PNG_MAGIC
+    image = QImage(str(target))
+    assert not image.isNull() and image.width() >= window.width() // 2
+    _assert_not_blank(_to_array(image), "saved screenshot")
+
+
+@pytest.mark.gui
+def test_demo_window(qtbot, demo_paths) -> None:
+    full_path, part_paths = demo_paths
+    window = _show(qtbot, full_path, part_paths)
+    assert len(window.shape_views) == 1 + len(part_paths)
+    for view, path in zip(window.shape_views, [full_path, *part_paths], strict=True):
+        assert view.n_points == load_mesh(path).n_vertices
+    _assert_not_blank(_to_array(window.grab().toImage()), "demo window grab")
+
+
+@pytest.mark.gui
+def test_cli_demo_screenshot_subprocess(demo_paths, tmp_path) -> None:
+    target = tmp_path / "demo.png"
+    proc = subprocess.run(
+        [sys.executable, "-m", "spfc_gui.app", "--demo", "--screenshot", str(target), "--quit"],
+        capture_output=True, text=True, timeout=120, env=dict(os.environ),
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert target.read_bytes()[:8] == PNG_MAGIC
+    _assert_not_blank(_to_array(QImage(str(target))), "spfc-gui --demo screenshot")
