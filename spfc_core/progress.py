@@ -88,6 +88,10 @@ class Reporter:
     def elapsed(self) -> float:
         return time.perf_counter() - self._t0
 
+    def cancelled(self) -> bool:
+        """True once the cancel flag is set (for code that polls instead of raising)."""
+        return bool(self._cancel())
+
     def check(self) -> None:
         """Raise :class:`Cancelled` if the cancel flag is set."""
         if self._cancel():

@@ -1,0 +1,899 @@
+"""The FSPM data term of SPFC (paper Eq. 15, Algorithm 1) and its MADMM solver.
+
+For one part X and the full shape Y (``k`` Neumann eigenpairs each, mass-orthonormal)::
+
+    A    = Phi_X^T S_X F                  (k, d)   part descriptor coefficients
+    B(η) = Phi_Y^T S_Y diag(η) G          (k, d)   masked full-shape coefficients
+    E(Q) = α ||W A - Q^T B||_{2,1} + off(Q^T Λ Q),     Q in St(k, r),
+
+with ``W A = A[:r]``, ``||E||_{2,1} = Σ_j ||E[:, j]||_2`` over descriptor columns and
+``off(M) = Σ_{i≠j} M_ij²``.
+
+Normalisation (so that one default α works at any scale and for any descriptor)
+--------------------------------------------------------------------------------
+Every function here takes the *raw* A, B and eigenvalues and normalises internally:
+
+* ``Λ = diag(λ_1..λ_k) / λ_max`` with ``λ_max = max_j λ_j(Y)`` (so Λ ⊂ [0, 1]): the off term is
+  invariant to the length unit (eigenvalues scale like 1/length²).
+* ``A`` and ``B`` are divided by ``s = ||A||_F / sqrt(d)`` (the RMS column norm of A; it depends
+  only on A, not on η, so the Q-step and the η-step see the same energy). Coefficients scale like
+  length · descriptor magnitude, so s removes both, and the data term is a *relative* residual:
+  per descriptor column it is ~1 for a useless Q and 0 for a perfect one.
+
+Under this normalisation :data:`DEFAULT_ALPHA` = 0.05 was chosen on SHREC'16 cuts dog/3,
+david/3, horse/3 (normalised, SHOT 352-d, k = 90): the mean geodesic error of the point map was
+flat in α (oracle η: 0.079, 0.080, 0.084, 0.088 for α = 0.01, 0.05, 0.2, 1; η = 1: 0.241,
+0.242, 0.250, 0.240); see ``benchmarks/bench_dataterm.py``. All energies reported
+(``energy_history``, :func:`data_energy`, :func:`q_energy`) are in these normalised units.
+
+Rank (paper Eq. 35, PFM convention): ``r = max{i : λ_i(X) < max_{j≤k} λ_j(Y)}`` with the
+Neumann eigenvalues of the part and of the full shape, both in the problem's common scale
+(:func:`spfc_core.mesh.normalize_together`). See :func:`estimate_rank`.
+
+MADMM (Kovnatsky et al.): split ``Z = W A - Q^T B``; scaled augmented Lagrangian
+``off(Q^T Λ Q) + α ||Z||_{2,1} + ρ/2 ||W A - Q^T B - Z + U||_F²``; Q-step = a few warm-started
+Riemannian CG iterations (:mod:`spfc_core.stiefel`), Z-step = column group shrinkage, U-step =
+dual ascent, ρ by residual balancing (Boyd et al. 2011, §3.4.1). MADMM is not monotone; the
+returned Q is the iterate with the lowest true energy.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from . import stiefel
+from .errors import InputError
+
+log = logging.getLogger(__name__)
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+#: Default weight of the L2,1 data term in the normalised units described in the module notes.
+DEFAULT_ALPHA = 0.05
+
+#: Smoothing of column norms in the η-gradient: ||R_j|| -> sqrt(||R_j||² + ε²), in normalised
+#: units (columns of A have RMS norm 1).
+DEFAULT_EPS = 1e-6
+
+
+# --------------------------------------------------------------------------------------------
+# Inputs and normalisation
+# --------------------------------------------------------------------------------------------
+
+
+def _as2d(name: str, a: NDArray, shape: tuple[int | None, int | None]) -> FloatArray:
+    arr = np.asarray(a, dtype=np.float64)
+    if arr.ndim != 2:
+        raise InputError(name, f"expected a 2-D array, got shape {arr.shape}")
+    for i, want in enumerate(shape):
+        if want is not None and arr.shape[i] != want:
+            raise InputError(name, f"expected shape {shape} (None = any), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise InputError(name, f"contains NaN or inf (shape {arr.shape})")
+    return arr
+
+
+def _check_r(r: int, k: int) -> int:
+    r = int(r)
+    if not 1 <= r <= k:
+        raise InputError("r", f"rank must satisfy 1 <= r <= k = {k}, got {r}")
+    return r
+
+
+def coefficient_scale(a: NDArray) -> float:
+    """Normalisation ``s = ||A||_F / sqrt(d)`` of the coefficients (RMS column norm of A).
+
+    Parameters
+    ----------
+    a : (k, d) ndarray
+
+    Returns
+    -------
+    float
+    """
+    a = np.asarray(a, dtype=np.float64)
+    s = float(np.linalg.norm(a)) / np.sqrt(max(a.shape[1], 1))
+    if not s > 0:
+        raise InputError("A", f"part descriptor coefficients are all zero (shape {a.shape})")
+    return s
+
+
+def normalized_evals(evals_full: NDArray, k: int) -> FloatArray:
+    """``λ_j(Y) / max_j λ_j(Y)`` for the first ``k`` eigenvalues, shape (k,)."""
+    lam = np.asarray(evals_full, dtype=np.float64).ravel()
+    if lam.shape[0] < k:
+        raise InputError("evals_full", f"need {k} eigenvalues (k = rows of A), got {lam.shape[0]}")
+    lam = lam[:k]
+    top = float(lam.max())
+    if not top > 0:
+        raise InputError("evals_full", "all eigenvalues are <= 0")
+    return lam / top
+
+
+def part_coefficients(evecs_part: NDArray, mass_part: NDArray, f: NDArray) -> FloatArray:
+    """``A = Phi_X^T S_X F``.
+
+    Parameters
+    ----------
+    evecs_part : (n_X, k) ndarray
+    mass_part : (n_X,) ndarray
+        Lumped mass.
+    f : (n_X, d) ndarray
+        Part descriptors.
+
+    Returns
+    -------
+    (k, d) ndarray
+    """
+    phi = _as2d("evecs_part", evecs_part, (None, None))
+    m = np.asarray(mass_part, dtype=np.float64).ravel()
+    f = _as2d("F", f, (phi.shape[0], None))
+    if m.shape[0] != phi.shape[0]:
+        raise InputError("mass_part", f"length {m.shape[0]} != {phi.shape[0]} rows of evecs_part")
+    return phi.T @ (m[:, None] * f)
+
+
+def full_coefficients(
+    evecs_full: NDArray, mass_full: NDArray, g: NDArray, eta: NDArray | None = None
+) -> FloatArray:
+    """``B(η) = Phi_Y^T S_Y diag(η) G``.
+
+    Parameters
+    ----------
+    evecs_full : (n, k) ndarray
+    mass_full : (n,) ndarray
+    g : (n, d) ndarray
+        Full-shape descriptors.
+    eta : (n,) ndarray, optional
+        Soft indicator of the part's region on Y (default all ones).
+
+    Returns
+    -------
+    (k, d) ndarray
+    """
+    phi = _as2d("evecs_full", evecs_full, (None, None))
+    n = phi.shape[0]
+    m = np.asarray(mass_full, dtype=np.float64).ravel()
+    g = _as2d("G", g, (n, None))
+    if m.shape[0] != n:
+        raise InputError("mass_full", f"length {m.shape[0]} != {n} rows of evecs_full")
+    w = m if eta is None else m * _check_eta(eta, n)
+    return phi.T @ (w[:, None] * g)
+
+
+def _check_eta(eta: NDArray, n: int) -> FloatArray:
+    e = np.asarray(eta, dtype=np.float64).ravel()
+    if e.shape[0] != n:
+        raise InputError("eta", f"length {e.shape[0]} != {n} full-shape vertices")
+    if not np.all(np.isfinite(e)):
+        raise InputError("eta", "contains NaN or inf")
+    return e
+
+
+def estimate_rank(evals_part: NDArray, evals_full: NDArray) -> int:
+    """Rank of the partial functional map, paper Eq. (35).
+
+    ``r = max{i : λ_i(X) < max_{j≤k} λ_j(Y)}``, i.e. the number of (ascending) Neumann
+    eigenvalues of the part below the largest of the ``k`` full-shape eigenvalues (the PFM
+    convention, ``optimize_C.m``). Both spectra must be in the same scale (normalise the
+    problem with :func:`spfc_core.mesh.normalize_together`, never a part by its own area).
+
+    Parameters
+    ----------
+    evals_part : (k_X,) ndarray
+        Neumann eigenvalues of the part.
+    evals_full : (k,) ndarray
+        Eigenvalues of the full shape.
+
+    Returns
+    -------
+    int
+        ``r`` in ``[1, min(k_X, k)]`` (at least 1: the constant function is always shared).
+    """
+    lp = np.sort(np.asarray(evals_part, dtype=np.float64).ravel())
+    lf = np.asarray(evals_full, dtype=np.float64).ravel()
+    if lp.size == 0 or lf.size == 0:
+        raise InputError("evals", f"empty spectrum (part {lp.size}, full {lf.size})")
+    r = int(np.count_nonzero(lp < lf.max()))
+    return int(min(max(r, 1), lp.size, lf.size))
+
+
+# --------------------------------------------------------------------------------------------
+# Energies
+# --------------------------------------------------------------------------------------------
+
+
+def _offdiag(m: FloatArray) -> FloatArray:
+    o = m.copy()
+    np.fill_diagonal(o, 0.0)
+    return o
+
+
+def off_energy(q: FloatArray, lam: FloatArray) -> float:
+    """``off(Q^T diag(lam) Q)`` for ``q`` (k, r) and ``lam`` (k,) (already normalised)."""
+    m = q.T @ (lam[:, None] * q)
+    return float(np.sum(m * m) - np.sum(np.diag(m) ** 2))
+
+
+def _l21(e: FloatArray) -> float:
+    return float(np.sum(np.linalg.norm(e, axis=0)))
+
+
+def data_energy(q: NDArray, a: NDArray, b: NDArray, r: int, alpha: float = DEFAULT_ALPHA) -> float:
+    """Data term ``α ||W A - Q^T B||_{2,1}`` in normalised units (A, B divided by s(A)).
+
+    Parameters
+    ----------
+    q : (k, r) ndarray
+    a : (k, d) ndarray
+        Raw part coefficients.
+    b : (k, d) ndarray
+        Raw (masked) full coefficients.
+    r : int
+    alpha : float
+
+    Returns
+    -------
+    float
+    """
+    a = _as2d("A", a, (None, None))
+    k, d = a.shape
+    r = _check_r(r, k)
+    b = _as2d("B", b, (k, d))
+    q = _as2d("Q", q, (k, r))
+    s = coefficient_scale(a)
+    return float(alpha) * _l21((a[:r] - q.T @ b) / s)
+
+
+def q_energy(
+    q: NDArray, a: NDArray, b: NDArray, evals_full: NDArray, r: int, alpha: float = DEFAULT_ALPHA
+) -> float:
+    """Total Q-step energy ``α ||W A - Q^T B||_{2,1} + off(Q^T Λ Q)`` (normalised units)."""
+    a = _as2d("A", a, (None, None))
+    lam = normalized_evals(evals_full, a.shape[0])
+    return data_energy(q, a, b, r, alpha) + off_energy(np.asarray(q, dtype=np.float64), lam)
+
+
+class QStepObjective:
+    """Smooth MADMM Q-step objective ``off(Q^T Λ Q) + ρ/2 ||T - Q^T B||_F²`` on St(k, r).
+
+    ``T = W A - Z + U`` (r, d) is fixed during a Q-step. Gradient (Euclidean)::
+
+        ∇ = 4 Λ Q offdiag(Q^T Λ Q) + ρ (B B^T Q - B T^T)
+
+    (the first term because ``Q^T Λ Q`` is symmetric, the second is ``-ρ B (T - Q^T B)^T``).
+
+    Parameters
+    ----------
+    lam : (k,) ndarray
+        Normalised eigenvalues.
+    b : (k, d) ndarray
+        Normalised full coefficients.
+    t : (r, d) ndarray
+        Target.
+    rho : float
+    """
+
+    def __init__(self, lam: FloatArray, b: FloatArray, t: FloatArray, rho: float):
+        self.lam = lam
+        self.rho = float(rho)
+        # ||T - Q^T B||^2 = ||T||^2 - 2 <Q, B T^T> + <Q, B B^T Q>: k x k and k x r products only,
+        # independent of the descriptor dimension d.
+        self.bbt = b @ b.T
+        self.btt = b @ t.T
+        self.tt = float(np.sum(t * t))
+        self._key: FloatArray | None = None
+        self._kq: FloatArray | None = None
+        self._lq: FloatArray | None = None
+
+    def _products(self, q: FloatArray) -> tuple[FloatArray, FloatArray]:
+        if self._key is not q:
+            self._key, self._kq, self._lq = q, self.bbt @ q, self.lam[:, None] * q
+        return self._kq, self._lq
+
+    def cost(self, q: FloatArray) -> float:
+        kq, lq = self._products(q)
+        m = q.T @ lq
+        off = float(np.sum(m * m) - np.sum(np.diag(m) ** 2))
+        quad = self.tt - 2.0 * float(np.vdot(q, self.btt)) + float(np.vdot(q, kq))
+        return off + 0.5 * self.rho * max(quad, 0.0)
+
+    def egrad(self, q: FloatArray) -> FloatArray:
+        kq, lq = self._products(q)
+        m = q.T @ lq
+        return 4.0 * lq @ _offdiag(m) + self.rho * (kq - self.btt)
+
+
+def shrink_columns(t: NDArray, c: float) -> FloatArray:
+    """Proximal operator of ``c ||·||_{2,1}`` (column group soft-thresholding).
+
+    ``Z_j = max(0, 1 - c / ||t_j||) t_j`` for every column ``j`` (zero columns stay zero).
+
+    Parameters
+    ----------
+    t : (r, d) ndarray
+    c : float
+        Threshold (``α / ρ`` in MADMM), >= 0.
+
+    Returns
+    -------
+    (r, d) ndarray
+    """
+    t = np.asarray(t, dtype=np.float64)
+    nrm = np.linalg.norm(t, axis=0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        fac = np.where(nrm > 0, np.maximum(0.0, 1.0 - c / nrm), 0.0)
+    return t * fac[None, :]
+
+
+# --------------------------------------------------------------------------------------------
+# MADMM
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass
+class DataTermConfig:
+    """Parameters of the Q-step (MADMM) solver.
+
+    Attributes
+    ----------
+    alpha : float
+        Weight of the L2,1 data term (normalised units, see module notes).
+    rho0 : float
+        Initial penalty ρ (adapted by residual balancing when ``adapt_rho``).
+    max_outer : int
+        Maximum MADMM iterations.
+    inner_iters : int
+        Riemannian CG iterations per Q-step (warm-started).
+    tol : float
+        Relative primal/dual residual tolerance (Boyd's ε_rel; ε_abs = 1e-3 ε_rel · ||W A||_F).
+    adapt_rho : bool
+        Residual balancing: primal > 10 dual → ρ ×2, U /2; dual > 10 primal → ρ /2, U ×2.
+    balance_factor : float
+        The "10" above.
+    min_outer : int
+        Iterations before the stopping tests are used.
+    energy_tol, patience : float, int
+        Also stop when the best true energy improved by less than ``energy_tol`` (relative) over
+        the last ``patience`` outer iterations (0 disables). MADMM's residuals decay slowly once
+        the L2,1 columns are near zero while the energy no longer moves; on SHREC'16 (dog/3, WKS,
+        oracle η) the energy is within 1 % of its 600-iteration best after 15–27 iterations.
+    """
+
+    alpha: float = DEFAULT_ALPHA
+    rho0: float = 1.0
+    max_outer: int = 200
+    inner_iters: int = 10
+    tol: float = 1e-4
+    adapt_rho: bool = True
+    balance_factor: float = 10.0
+    min_outer: int = 5
+    energy_tol: float = 1e-3
+    patience: int = 20
+
+    def __post_init__(self) -> None:
+        if not self.alpha >= 0:
+            raise InputError("alpha", f"must be >= 0, got {self.alpha}")
+        if not self.rho0 > 0:
+            raise InputError("rho0", f"must be > 0, got {self.rho0}")
+        if self.max_outer < 1 or self.inner_iters < 1:
+            raise InputError(
+                "max_outer/inner_iters", f"must be >= 1, got {self.max_outer}/{self.inner_iters}"
+            )
+        if not self.tol > 0:
+            raise InputError("tol", f"must be > 0, got {self.tol}")
+
+
+@dataclass
+class QSolution:
+    """Result of :func:`solve_q`.
+
+    Attributes
+    ----------
+    Q : (k, r) ndarray
+        Lowest-energy iterate (on St(k, r)).
+    energy_history : list of float
+        True energy ``α ||W A - Q^T B||_{2,1} + off(Q^T Λ Q)`` after every outer iteration
+        (normalised units); index 0 is the start point.
+    n_iter : int
+        Outer iterations run.
+    rho : float
+        Final penalty.
+    converged : bool
+        True when a tolerance (not ``max_outer``) stopped the run.
+    energy : float
+        Energy of ``Q``.
+    primal, dual : float
+        Last primal and dual residuals.
+    inner_total : int
+        Riemannian CG iterations in all Q-steps.
+    elapsed : float
+        Wall seconds.
+    stop_reason : str
+        ``"residuals"``, ``"energy"`` or ``"max_outer"``.
+    """
+
+    Q: FloatArray
+    energy_history: list[float]
+    n_iter: int
+    rho: float
+    converged: bool = False
+    energy: float = float("nan")
+    primal: float = float("nan")
+    dual: float = float("nan")
+    inner_total: int = 0
+    elapsed: float = 0.0
+    stop_reason: str = ""
+
+
+def solve_q(
+    a: NDArray,
+    b: NDArray,
+    evals_full: NDArray,
+    r: int,
+    config: DataTermConfig | None = None,
+    Q0: NDArray | None = None,
+    callback: Callable[[dict], None] | None = None,
+    cancel: Callable[[], bool] | None = None,
+) -> QSolution:
+    """Minimise ``α ||W A - Q^T B||_{2,1} + off(Q^T Λ Q)`` over St(k, r) by MADMM.
+
+    Parameters
+    ----------
+    a : (k, d) ndarray
+        Raw part coefficients ``Phi_X^T S_X F`` (see :func:`part_coefficients`).
+    b : (k, d) ndarray
+        Raw full coefficients ``Phi_Y^T S_Y diag(η) G`` (see :func:`full_coefficients`).
+    evals_full : (>= k,) ndarray
+        Full-shape eigenvalues (first k used, normalised by their maximum).
+    r : int
+        Rank, e.g. from :func:`estimate_rank`.
+    config : DataTermConfig, optional
+    Q0 : (k, r) ndarray, optional
+        Warm start; default ``[I_r; 0]``.
+    callback : callable, optional
+        Called with a snapshot dict after every inner CG iteration
+        (``stage="q_inner"``) and every outer iteration (``stage="q_outer"``); keys
+        ``stage, iteration, outer, energy / energies, primal, dual, rho, elapsed``.
+        Iteration numbers increase within each stage.
+    cancel : callable, optional
+        Polled after every inner iteration (each well under 0.2 s); raises
+        :class:`~spfc_core.errors.Cancelled`.
+
+    Returns
+    -------
+    QSolution
+    """
+    cfg = config or DataTermConfig()
+    a = _as2d("A", a, (None, None))
+    k, d = a.shape
+    r = _check_r(r, k)
+    b = _as2d("B", b, (k, d))
+    lam = normalized_evals(evals_full, k)
+    s = coefficient_scale(a)
+    wa = a[:r] / s
+    bn = b / s
+    if Q0 is None:
+        q = np.eye(k, r)
+    else:
+        q = _as2d("Q0", Q0, (k, r))
+        if stiefel.orthonormality_error(q) > 1e-10:
+            q = stiefel.retract(q, np.zeros_like(q))
+    alpha = float(cfg.alpha)
+    t0 = time.perf_counter()
+    check = stiefel.CancelCheck(cancel, "data-term Q-step")
+
+    def energies(qq: FloatArray) -> tuple[float, float, FloatArray]:
+        v = wa - qq.T @ bn
+        return alpha * _l21(v), off_energy(qq, lam), v
+
+    e_data, e_off, v = energies(q)
+    history = [e_data + e_off]
+    best_q, best_e = q.copy(), history[0]
+    z = shrink_columns(v, alpha / cfg.rho0)
+    u = np.zeros_like(z)
+    rho = float(cfg.rho0)
+    wa_norm = float(np.linalg.norm(wa))
+    eps_abs = 1e-3 * cfg.tol * max(wa_norm, 1e-300)
+    step = None
+    inner_count = 0
+    converged = False
+    stop_reason = "max_outer"
+    primal = dual = float("nan")
+    n_iter = 0
+    for it in range(1, cfg.max_outer + 1):
+        check()
+        obj = QStepObjective(lam, bn, wa - z + u, rho)
+
+        def inner_cb(i: int, f: float, gn: float, _it: int = it, _rho: float = rho) -> None:
+            nonlocal inner_count
+            inner_count += 1
+            if callback is not None:
+                callback(
+                    {
+                        "stage": "q_inner",
+                        "iteration": inner_count,
+                        "outer": _it,
+                        "energy": f,
+                        "grad_norm": gn,
+                        "rho": _rho,
+                        "elapsed": time.perf_counter() - t0,
+                    }
+                )
+
+        res = stiefel.minimize(
+            obj.cost,
+            obj.egrad,
+            q,
+            max_iter=cfg.inner_iters,
+            gtol=1e-12,
+            step0=step,
+            callback=inner_cb,
+            cancel=check,
+        )
+        q, step = res.q, res.step
+        e_data, e_off, v = energies(q)
+        z_old = z
+        z = shrink_columns(v + u, alpha / rho)
+        u = u + v - z
+        primal = float(np.linalg.norm(v - z))
+        dual = rho * float(np.linalg.norm(z - z_old))
+        e = e_data + e_off
+        history.append(e)
+        if e < best_e:
+            best_q, best_e = q.copy(), e
+        n_iter = it
+        if callback is not None:
+            callback(
+                {
+                    "stage": "q_outer",
+                    "iteration": it,
+                    "outer": it,
+                    "energies": {"total": e, "data": e_data, "off": e_off},
+                    "energy": e,
+                    "primal": primal,
+                    "dual": dual,
+                    "rho": rho,
+                    "elapsed": time.perf_counter() - t0,
+                }
+            )
+        eps_pri = eps_abs + cfg.tol * max(float(np.linalg.norm(v)), float(np.linalg.norm(z)))
+        eps_dual = rho * (eps_abs + cfg.tol * float(np.linalg.norm(u)))
+        if it >= cfg.min_outer and primal <= eps_pri and dual <= eps_dual:
+            converged = True
+            stop_reason = "residuals"
+            break
+        if (
+            cfg.patience > 0
+            and cfg.energy_tol > 0
+            and it >= max(cfg.min_outer, cfg.patience)
+            and min(history[: it - cfg.patience + 1]) - best_e
+            < cfg.energy_tol * abs(min(history[: it - cfg.patience + 1]))
+        ):
+            converged = True
+            stop_reason = "energy"
+            break
+        if cfg.adapt_rho:
+            if primal > cfg.balance_factor * dual:
+                rho *= 2.0
+                u *= 0.5
+            elif dual > cfg.balance_factor * primal:
+                rho *= 0.5
+                u *= 2.0
+    elapsed = time.perf_counter() - t0
+    log.debug(
+        "solve_q: k=%d r=%d d=%d, %d outer / %d inner iterations, E %.4g -> %.4g, %.3f s",
+        k,
+        r,
+        d,
+        n_iter,
+        inner_count,
+        history[0],
+        best_e,
+        elapsed,
+    )
+    return QSolution(
+        Q=best_q,
+        energy_history=history,
+        n_iter=n_iter,
+        rho=rho,
+        converged=converged,
+        energy=best_e,
+        primal=primal,
+        dual=dual,
+        inner_total=inner_count,
+        elapsed=elapsed,
+        stop_reason=stop_reason,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# Gradient with respect to the soft indicator η (for the z-step)
+# --------------------------------------------------------------------------------------------
+
+
+class EtaDataTerm:
+    """The data term as a function of η for fixed Q, with cached products.
+
+    ``D(η) = α Σ_j sqrt(||R_j(η)||² + ε²)``, ``R(η) = (W A - Q^T Phi_Y^T S_Y diag(η) G) / s``,
+    s = :func:`coefficient_scale` (A). With ``P = Phi_Y Q`` (n, r) and
+    ``R̂_j = R_j / sqrt(||R_j||² + ε²)``::
+
+        ∂D/∂η_v = -(α / s) S_v Σ_j (P R̂)_{v j} G_{v j}
+
+    Each evaluation costs two (n, r) x (r, d)-sized products.
+
+    Parameters
+    ----------
+    q : (k, r) ndarray
+    a : (k, d) ndarray
+        Raw part coefficients.
+    evecs_full : (n, >= k) ndarray
+    mass_full : (n,) ndarray
+    g : (n, d) ndarray
+    r : int
+    alpha : float
+    eps : float
+        Column-norm smoothing, normalised units (see :data:`DEFAULT_EPS`).
+    """
+
+    def __init__(
+        self,
+        q: NDArray,
+        a: NDArray,
+        evecs_full: NDArray,
+        mass_full: NDArray,
+        g: NDArray,
+        r: int,
+        alpha: float = DEFAULT_ALPHA,
+        eps: float = DEFAULT_EPS,
+    ):
+        a = _as2d("A", a, (None, None))
+        k, d = a.shape
+        r = _check_r(r, k)
+        phi = _as2d("evecs_full", evecs_full, (None, None))
+        if phi.shape[1] < k:
+            raise InputError("evecs_full", f"has {phi.shape[1]} columns, A has k = {k} rows")
+        n = phi.shape[0]
+        g = _as2d("G", g, (n, d))
+        m = np.asarray(mass_full, dtype=np.float64).ravel()
+        if m.shape[0] != n:
+            raise InputError("mass_full", f"length {m.shape[0]} != {n} rows of evecs_full")
+        q = _as2d("Q", q, (k, r))
+        self.s = coefficient_scale(a)
+        self.alpha = float(alpha)
+        self.eps = float(eps)
+        self.n = n
+        self.wa = a[:r] / self.s
+        self.p = phi[:, :k] @ q  # (n, r)
+        self.sg = (m / self.s)[:, None] * g  # (n, d)
+
+    def residual(self, eta: NDArray) -> FloatArray:
+        """``R(η)`` (r, d), normalised."""
+        e = _check_eta(eta, self.n)
+        return self.wa - self.p.T @ (e[:, None] * self.sg)
+
+    def __call__(self, eta: NDArray) -> tuple[float, FloatArray]:
+        """Value and gradient ``(n,)`` with respect to η."""
+        res = self.residual(eta)
+        nrm = np.sqrt(np.sum(res * res, axis=0) + self.eps**2)
+        value = self.alpha * float(np.sum(nrm))
+        h = self.p @ (res / nrm[None, :])  # (n, d)
+        grad = -self.alpha * np.einsum("ij,ij->i", h, self.sg)
+        return value, grad
+
+
+def data_term_eta_grad(
+    q: NDArray,
+    a: NDArray,
+    evecs_full: NDArray,
+    mass_full: NDArray,
+    g: NDArray,
+    eta: NDArray,
+    r: int,
+    alpha: float = DEFAULT_ALPHA,
+    eps: float = DEFAULT_EPS,
+) -> tuple[float, FloatArray]:
+    """Smoothed data term and its gradient with respect to η.
+
+    One-shot wrapper of :class:`EtaDataTerm` (build that object once per Q when evaluating
+    many η, e.g. inside the z-step's line search).
+
+    Parameters
+    ----------
+    q : (k, r) ndarray
+    a : (k, d) ndarray
+    evecs_full : (n, k) ndarray
+    mass_full : (n,) ndarray
+    g : (n, d) ndarray
+    eta : (n,) ndarray
+    r : int
+    alpha : float
+    eps : float
+
+    Returns
+    -------
+    value : float
+        ``α Σ_j sqrt(||R_j||² + ε²)`` (normalised units; equals :func:`data_energy` up to ε·α·d).
+    grad : (n,) ndarray
+    """
+    return EtaDataTerm(q, a, evecs_full, mass_full, g, r, alpha, eps)(eta)
+
+
+# --------------------------------------------------------------------------------------------
+# From Q to maps
+# --------------------------------------------------------------------------------------------
+
+
+def functional_map_from_q(q: NDArray, k_part: int | None = None) -> FloatArray:
+    """Functional map in the original bases, ``C_{X->Y} = Q W_{r x k}``.
+
+    Parameters
+    ----------
+    q : (k, r) ndarray
+    k_part : int, optional
+        Number of part basis functions (columns of C); default k.
+
+    Returns
+    -------
+    (k, k_part) ndarray
+        Maps part coefficients to full coefficients; columns r.. are zero.
+    """
+    q = _as2d("Q", q, (None, None))
+    k, r = q.shape
+    kp = k if k_part is None else int(k_part)
+    if kp < r:
+        raise InputError("k_part", f"must be >= r = {r}, got {kp}")
+    c = np.zeros((k, kp))
+    c[:, :r] = q
+    return c
+
+
+def _nearest_rows(source: NDArray, target: NDArray) -> IntArray:
+    """Exact Euclidean nearest neighbour (brute force, float32) of every source row.
+
+    Uses faiss ``IndexFlatL2`` when available, otherwise blocked BLAS.
+
+    Parameters
+    ----------
+    source : (n_s, m) ndarray
+    target : (n_t, m) ndarray
+
+    Returns
+    -------
+    (n_s,) int64 ndarray
+        Row index into ``target``.
+    """
+    try:  # the shared exact-kNN module (float32 faiss + float64 re-ranking) when present
+        from .knn import nearest_neighbors
+    except ImportError:  # pragma: no cover - knn.py is written concurrently
+        nearest_neighbors = None
+    if nearest_neighbors is not None:
+        return np.asarray(nearest_neighbors(source, target), dtype=np.int64)
+    src = np.ascontiguousarray(source, dtype=np.float32)
+    tgt = np.ascontiguousarray(target, dtype=np.float32)
+    if src.ndim != 2 or tgt.ndim != 2 or src.shape[1] != tgt.shape[1]:
+        raise InputError("embeddings", f"shapes {src.shape} and {tgt.shape} do not match")
+    if tgt.shape[0] == 0:
+        raise InputError("target", "no target points")
+    try:
+        import faiss
+    except ImportError:  # pragma: no cover - faiss is a dependency
+        faiss = None
+    if faiss is not None:
+        index = faiss.IndexFlatL2(tgt.shape[1])
+        index.add(tgt)
+        _, idx = index.search(src, 1)
+        return idx[:, 0].astype(np.int64)
+    out = np.empty(src.shape[0], dtype=np.int64)
+    tn = np.einsum("ij,ij->i", tgt, tgt)
+    for lo in range(0, src.shape[0], 2048):
+        blk = src[lo : lo + 2048]
+        out[lo : lo + 2048] = np.argmin(tn[None, :] - 2.0 * blk @ tgt.T, axis=1)
+    return out
+
+
+def pointmap_from_q(
+    q: NDArray,
+    evecs_part: NDArray,
+    evecs_full: NDArray,
+    r: int,
+    target_mask: NDArray | None = None,
+    embedding: str = "rows",
+    mass_part: NDArray | None = None,
+    mass_full: NDArray | None = None,
+) -> IntArray:
+    """Point map part → full from the Stiefel solution.
+
+    ``embedding="rows"`` (default): part vertex p ↦ ``Phi_X[p, :r]``, full vertex q ↦
+    ``(Phi_Y Q)[q, :]``; ``"delta"``: both rows multiplied by the vertex's lumped mass
+    (the area-weighted delta coefficients of PFM/FSPM; needs ``mass_part`` and ``mass_full``).
+    Nearest neighbour from part to full, exact brute force. On SHREC'16 dog/3, david/3, horse/3
+    (SHOT, α = 0.05) the mean geodesic errors were rows 0.073 vs delta 0.079 with the oracle η
+    and 0.242 vs 0.240 with η = 1, so "rows" is the default (it also needs no masses).
+
+    Parameters
+    ----------
+    q : (k, r) ndarray
+    evecs_part : (n_X, >= r) ndarray
+    evecs_full : (n, >= k) ndarray
+    r : int
+    target_mask : (n,) bool ndarray, optional
+        Restrict matches to these full-shape vertices.
+    embedding : {"rows", "delta"}
+    mass_part, mass_full : (n_X,), (n,) ndarray, optional
+
+    Returns
+    -------
+    (n_X,) int64 ndarray
+        Full-shape vertex index for every part vertex.
+    """
+    q = _as2d("Q", q, (None, None))
+    k, rq = q.shape
+    r = _check_r(r, k)
+    if rq != r:
+        raise InputError("Q", f"has {rq} columns but r = {r}")
+    phx = _as2d("evecs_part", evecs_part, (None, None))
+    phy = _as2d("evecs_full", evecs_full, (None, None))
+    if phx.shape[1] < r or phy.shape[1] < k:
+        raise InputError(
+            "evecs",
+            f"need >= {r} part and >= {k} full eigenvectors, got {phx.shape[1]} and {phy.shape[1]}",
+        )
+    emb_x = phx[:, :r]
+    emb_y = phy[:, :k] @ q
+    if embedding == "delta":
+        if mass_part is None or mass_full is None:
+            raise InputError("embedding", "'delta' needs mass_part and mass_full")
+        mx = np.asarray(mass_part, dtype=np.float64).ravel()
+        my = np.asarray(mass_full, dtype=np.float64).ravel()
+        if mx.shape[0] != phx.shape[0] or my.shape[0] != phy.shape[0]:
+            raise InputError(
+                "mass",
+                f"lengths {mx.shape[0]}, {my.shape[0]} do not match "
+                f"{phx.shape[0]}, {phy.shape[0]} vertices",
+            )
+        emb_x = mx[:, None] * emb_x
+        emb_y = my[:, None] * emb_y
+    elif embedding != "rows":
+        raise InputError("embedding", f"expected 'rows' or 'delta', got {embedding!r}")
+    idx = np.arange(phy.shape[0])
+    if target_mask is not None:
+        mask = np.asarray(target_mask, dtype=bool).ravel()
+        if mask.shape[0] != phy.shape[0]:
+            raise InputError("target_mask", f"length {mask.shape[0]} != {phy.shape[0]} vertices")
+        if not mask.any():
+            raise InputError("target_mask", "selects no vertex")
+        idx = np.flatnonzero(mask)
+        emb_y = emb_y[idx]
+    return idx[_nearest_rows(emb_x, emb_y)].astype(np.int64)
+
+
+__all__ = [
+    "DEFAULT_ALPHA",
+    "DEFAULT_EPS",
+    "DataTermConfig",
+    "EtaDataTerm",
+    "QSolution",
+    "QStepObjective",
+    "coefficient_scale",
+    "data_energy",
+    "data_term_eta_grad",
+    "estimate_rank",
+    "full_coefficients",
+    "functional_map_from_q",
+    "normalized_evals",
+    "off_energy",
+    "part_coefficients",
+    "pointmap_from_q",
+    "q_energy",
+    "shrink_columns",
+    "solve_q",
+]

@@ -1,0 +1,672 @@
+"""Part regularisation by Hamiltonian eigenvalue alignment (R_part, "FSEA").
+
+For a part ``X`` and the full shape ``Y`` the regulariser is
+
+.. math::
+
+    R(z) = \\sum_{j=1}^{k_h} \\omega_j \\, (\\mu_j(H(V(z))) - \\lambda_j)^2, \\qquad
+    \\omega_j = 1 / \\lambda_j^2,
+
+where ``λ_j`` are the first ``k_h`` **Dirichlet** eigenvalues of the part, and ``μ_j`` the smallest
+eigenvalues of the full-shape Hamiltonian ``H(V) ε = μ S ε`` with ``H = L_Y + S_Y diag(V)`` (``L``
+cotangent stiffness, ``S`` lumped mass). The potential is
+
+.. math::
+
+    V(z) = \\tau \\, (1 - \\eta(z)) = \\tfrac{\\tau}{2} (1 - \\tanh z), \\qquad
+    \\eta(z) = \\tfrac12 (\\tanh z + 1),
+
+so ``V ≈ 0`` where the part indicator ``η ≈ 1`` and ``V ≈ τ`` outside (the paper writes
+``σ(z) = τ η(z)``, which would confine the eigenfunctions to the *complement* of the part when
+``z`` is shared with the indicator; see algorithms.md §6, "Sign pitfall").
+
+Choice of τ
+-----------
+The paper (§5.3) sets ``τ = 8 μ_k``. At the optimum of R the Hamiltonian eigenvalues equal the
+part's Dirichlet eigenvalues, ``μ_{k_h} = λ_{k_h}(X)``, so SPFC uses the z-independent proxy
+``τ = tau_factor · λ_{k_h}^{D}(X)`` (``tau_reference="part"``, default). It is fixed per part (no
+dτ/dz term), sits above every target eigenvalue by the factor 8 (the wall the paper asks for),
+and scales like an eigenvalue, so R is exactly scale-invariant. ``tau_reference="full"`` uses
+``λ_{k_h}(Y)`` (Neumann) instead; ``tau_factor=50`` with ``"part"`` reproduces the Hamiltonian
+spectrum alignment reference code (``50 λ_k(X)``).
+
+Scale invariance
+----------------
+Under ``x → c x`` all eigenvalues scale by ``c^-2``; ``ω = λ^-2`` and ``τ ∝ λ`` make R a pure
+number, identical for a shape and its scaled copy at the same ``z``.
+
+Two solver paths
+----------------
+``mode="exact"``
+    Sparse shift-invert Lanczos on the symmetric standard form
+    ``S^-1/2 L S^-1/2 + diag(V)`` (unit-area rescaled), factorised by SuperLU in symmetric
+    mode with a minimum-degree ordering, warm-started from the previous eigenvectors.
+``mode="reduced"``
+    Rayleigh–Ritz on the first ``K = basis_size`` Neumann eigenfunctions ``Φ_K`` of ``Y``:
+    ``H_red = diag(λ_Y[:K]) + Φ_Kᵀ diag(S V) Φ_K`` (K×K, assembled with one BLAS ``syrk``),
+    ``μ = eig(H_red)``, ``ε = Φ_K c``. The reduced μ are upper bounds of the exact ones
+    (min–max principle); the gradient is the exact gradient of the reduced model. The basis
+    depends only on ``Y`` and is shared by all parts (:class:`ReducedHamiltonianBasis`).
+
+In both paths, with ``S``-orthonormal ``ε_j``, ``∂μ_j/∂V_v = S_vv ε_j(v)^2`` (simple eigenvalues),
+and ``dV/dz = -(τ/2)(1 - tanh^2 z)``.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+import scipy.linalg as la
+import scipy.optimize as so
+import scipy.sparse as sp
+import scipy.sparse.linalg as sla
+from numpy.typing import NDArray
+from scipy.linalg.blas import dsyrk
+
+from .errors import InputError
+from .mesh import Shape
+
+log = logging.getLogger(__name__)
+
+FloatArray = NDArray[np.float64]
+
+#: Shift (unit-area units) of the exact shift-invert solve; ``H`` is PSD, so any negative
+#: shift keeps ``H - σ S`` positive definite.
+_EXACT_SHIFT = -1e-3
+
+
+@dataclass(frozen=True)
+class HamiltonianConfig:
+    """Parameters of the Hamiltonian part regulariser.
+
+    Parameters
+    ----------
+    k_h : int
+        Number of aligned eigenvalues (reference code: 20).
+    tau_factor : float
+        Step height ``τ = tau_factor · λ_ref`` (paper §5.3: 8).
+    tau_reference : {"part", "full"}
+        ``λ_ref``: ``"part"`` = k_h-th Dirichlet eigenvalue of the part (default, see module
+        notes), ``"full"`` = k_h-th Neumann eigenvalue of the full shape.
+    basis_size : int
+        ``K``, number of full-shape Laplacian eigenfunctions of the reduced path.
+    mode : {"reduced", "exact"}
+        Solver path.
+    exact_tol : float
+        Lanczos tolerance of the exact path.
+    """
+
+    k_h: int = 20
+    tau_factor: float = 8.0
+    tau_reference: Literal["part", "full"] = "part"
+    basis_size: int = 200
+    mode: Literal["reduced", "exact"] = "reduced"
+    exact_tol: float = 1e-9
+
+    def __post_init__(self) -> None:
+        if self.k_h < 1:
+            raise InputError("HamiltonianConfig.k_h", f"must be >= 1, got {self.k_h}")
+        if not self.tau_factor > 0:
+            raise InputError("HamiltonianConfig.tau_factor", f"must be > 0, got {self.tau_factor}")
+        if self.tau_reference not in ("part", "full"):
+            raise InputError(
+                "HamiltonianConfig.tau_reference",
+                f"must be 'part' or 'full', got {self.tau_reference!r}",
+            )
+        if self.mode not in ("reduced", "exact"):
+            raise InputError(
+                "HamiltonianConfig.mode", f"must be 'reduced' or 'exact', got {self.mode!r}"
+            )
+        if self.mode == "reduced" and self.basis_size < self.k_h:
+            raise InputError(
+                "HamiltonianConfig.basis_size",
+                f"must be >= k_h = {self.k_h} in reduced mode, got {self.basis_size}",
+            )
+
+
+def indicator(z: FloatArray) -> FloatArray:
+    """``η(z) = ½ (tanh z + 1)``, (n,) -> (n,)."""
+    return 0.5 * (np.tanh(z) + 1.0)
+
+
+def _check_z(z: NDArray, n: int, name: str = "z") -> FloatArray:
+    z = np.asarray(z, dtype=np.float64)
+    if z.shape != (n,):
+        raise InputError(
+            name, f"expected shape ({n},) (one value per full-shape vertex), got {z.shape}"
+        )
+    if not np.all(np.isfinite(z)):
+        raise InputError(name, "contains NaN or inf")
+    return z
+
+
+# --------------------------------------------------------------------------------------------
+# Eigen-solvers for H(V) = L + S diag(V)
+# --------------------------------------------------------------------------------------------
+
+
+class ReducedHamiltonianBasis:
+    """Reduced-basis Hamiltonian solver on the first ``K`` Laplacian eigenfunctions of ``Y``.
+
+    Parameters
+    ----------
+    full : Shape
+        The full shape ``Y``.
+    basis_size : int
+        ``K``.
+
+    Notes
+    -----
+    With ``B = S^½ Φ_K`` (orthonormal columns), ``H_red(V) = diag(λ_K) + Bᵀ diag(V) B``; for
+    ``V ≥ 0`` it is assembled as ``Wᵀ W`` with ``W = diag(√V) B`` by one ``dsyrk``
+    (``n K^2`` flops). Eigenvector ``c_j`` gives ``ε_j = Φ_K c_j`` and
+    ``S_vv ε_j(v)^2 = (B c_j)_v^2``.
+    """
+
+    def __init__(self, full: Shape, basis_size: int = 200):
+        n = full.n_vertices
+        if basis_size < 1 or basis_size > n - 2:
+            raise InputError(
+                "basis_size",
+                f"must be in [1, {n - 2}] for a shape with {n} vertices, got {basis_size}",
+            )
+        t0 = time.perf_counter()
+        evals, evecs = full.eigenpairs(int(basis_size))
+        self.n = n
+        self.K = int(basis_size)
+        self.evals: FloatArray = np.asarray(evals, dtype=np.float64)
+        #: (n, K) Fortran-ordered ``S^½ Φ_K``.
+        self.B: FloatArray = np.asfortranarray(evecs * np.sqrt(full.mass)[:, None])
+        log.debug(
+            "reduced Hamiltonian basis K=%d on %d vertices in %.2f s",
+            self.K,
+            n,
+            time.perf_counter() - t0,
+        )
+
+    def solve(self, V: FloatArray, k: int) -> tuple[FloatArray, FloatArray]:
+        """Smallest ``k`` eigenpairs of the reduced Hamiltonian.
+
+        Parameters
+        ----------
+        V : (n,) ndarray
+            Potential, ``V >= 0``.
+        k : int
+
+        Returns
+        -------
+        mu : (k,) ndarray
+            Ascending Ritz values (upper bounds of the exact eigenvalues).
+        Y : (n, k) ndarray
+            ``S^½ ε_j`` (orthonormal columns); ``Y**2`` is ``∂μ/∂V``.
+        """
+        if k > self.K:
+            raise InputError("k", f"k = {k} exceeds the reduced basis size K = {self.K}")
+        W = self.B * np.sqrt(np.maximum(V, 0.0))[:, None]
+        H = dsyrk(1.0, W, trans=1, lower=0)
+        H[np.diag_indices(self.K)] += self.evals
+        mu, C = la.eigh(
+            H,
+            lower=False,
+            subset_by_index=[0, k - 1],
+            driver="evr",
+            overwrite_a=True,
+            check_finite=False,
+        )
+        return mu, self.B @ C
+
+
+class ExactHamiltonianSolver:
+    """Sparse shift-invert Lanczos solver of ``(L + S diag(V)) ε = μ S ε``.
+
+    Parameters
+    ----------
+    full : Shape
+    tol : float
+        ARPACK tolerance.
+
+    Notes
+    -----
+    The problem is solved in the symmetric standard form of the unit-area rescaled problem,
+    ``A = Ŝ^-½ L Ŝ^-½ + a·diag(V)`` with ``Ŝ = S / a``, ``a = area(Y)`` (cotangent weights are
+    scale-free). ``A - σ I`` (σ < 0) is SPD; SuperLU in symmetric mode with ``MMD_AT_PLUS_A``
+    ordering factorises it about 1.6× faster than COLAMD here and its solves are 10× faster
+    (0.07 s / 2.2 ms at 10k vertices). The previous eigenvectors' sum is the next start vector.
+    """
+
+    def __init__(self, full: Shape, tol: float = 1e-9):
+        self.n = full.n_vertices
+        self.area = float(full.area)
+        s_unit = full.mass / self.area
+        self._isq = 1.0 / np.sqrt(s_unit)
+        self._A0 = (sp.diags(self._isq) @ full.stiffness @ sp.diags(self._isq)).tocsc()
+        self._A0.sort_indices()
+        self.tol = float(tol)
+        self._v0: FloatArray | None = None
+        self.n_solves = 0
+
+    def solve(self, V: FloatArray, k: int) -> tuple[FloatArray, FloatArray]:
+        """Smallest ``k`` eigenpairs; same outputs as :meth:`ReducedHamiltonianBasis.solve`."""
+        if k > self.n - 2:
+            raise InputError("k", f"k = {k} too large for {self.n} vertices")
+        A = (self._A0 + sp.diags(self.area * V - _EXACT_SHIFT)).tocsc()
+        lu = sla.splu(
+            A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True}
+        )
+
+        def matvec(x: FloatArray) -> FloatArray:
+            self.n_solves += 1
+            return lu.solve(x)
+
+        op = sla.LinearOperator(A.shape, matvec=matvec, dtype=np.float64)
+        ncv = min(self.n - 1, 2 * k + 1)
+        nu, Y = sla.eigsh(op, k=k, which="LA", ncv=ncv, tol=self.tol, v0=self._v0)
+        order = np.argsort(-nu)
+        mu = (1.0 / nu[order] + _EXACT_SHIFT) / self.area
+        Y = Y[:, order]
+        self._v0 = Y.sum(axis=1)
+        return mu, Y
+
+
+# --------------------------------------------------------------------------------------------
+# R_part
+# --------------------------------------------------------------------------------------------
+
+
+class PartRegularizer:
+    """Hamiltonian eigenvalue alignment ``R_part`` of one part against the full shape.
+
+    Parameters
+    ----------
+    full : Shape
+        Full shape ``Y`` (n vertices).
+    part : Shape
+        Part ``X``, in the same units as ``full`` (see :func:`spfc_core.normalize_together`).
+    config : HamiltonianConfig, optional
+    basis : ReducedHamiltonianBasis, optional
+        Shared reduced basis of ``full`` (reduced mode); built when omitted.
+    part_eigenvalues : (k_h,) ndarray, optional
+        Target eigenvalues; default: the part's first k_h Dirichlet eigenvalues.
+
+    Attributes
+    ----------
+    lam : (k_h,) ndarray
+        Target (Dirichlet) eigenvalues ``λ``.
+    omega : (k_h,) ndarray
+        Weights ``1/λ^2``.
+    tau : float
+        Step height of the potential.
+    n_evals : int
+        Number of eigen-solves done.
+    """
+
+    def __init__(
+        self,
+        full: Shape,
+        part: Shape | None,
+        config: HamiltonianConfig | None = None,
+        basis: ReducedHamiltonianBasis | None = None,
+        part_eigenvalues: FloatArray | None = None,
+    ):
+        self.config = config or HamiltonianConfig()
+        cfg = self.config
+        self.full = full
+        self.n = full.n_vertices
+        k = cfg.k_h
+        if part_eigenvalues is None:
+            if part is None:
+                raise InputError("part", "either a part shape or part_eigenvalues is required")
+            lam, _ = part.dirichlet_eigenpairs(k)
+        else:
+            lam = np.asarray(part_eigenvalues, dtype=np.float64)
+            if lam.shape != (k,):
+                raise InputError("part_eigenvalues", f"expected shape ({k},), got {lam.shape}")
+        if np.any(lam <= 0):
+            raise InputError(
+                "part",
+                "Dirichlet eigenvalues must be positive (part without boundary or degenerate?)",
+            )
+        self.lam: FloatArray = np.asarray(lam, dtype=np.float64).copy()
+        self.omega: FloatArray = 1.0 / self.lam**2
+        if cfg.tau_reference == "part":
+            ref = float(self.lam[-1])
+        else:
+            ref = float(full.eigenpairs(k)[0][-1])
+        self.tau = float(cfg.tau_factor * ref)
+        if cfg.mode == "reduced":
+            if basis is None:
+                basis = ReducedHamiltonianBasis(full, cfg.basis_size)
+            elif basis.n != self.n:
+                raise InputError("basis", f"basis has {basis.n} vertices, full shape {self.n}")
+            self._solver: ReducedHamiltonianBasis | ExactHamiltonianSolver = basis
+        else:
+            self._solver = ExactHamiltonianSolver(full, tol=cfg.exact_tol)
+        self.n_evals = 0
+        self.seconds = 0.0
+
+    # ---- pieces ----------------------------------------------------------------------------
+
+    def potential(self, z: FloatArray) -> FloatArray:
+        """``V(z) = (τ/2)(1 - tanh z)``, (n,) -> (n,)."""
+        return 0.5 * self.tau * (1.0 - np.tanh(z))
+
+    def solve_potential(self, V: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Eigenpairs for a given potential ``V`` (n,): ``mu`` (k_h,), ``Y = S^½ ε`` (n, k_h)."""
+        V = _check_z(V, self.n, "V")
+        t0 = time.perf_counter()
+        out = self._solver.solve(V, self.config.k_h)
+        self.seconds += time.perf_counter() - t0
+        self.n_evals += 1
+        return out
+
+    def eigenvalues(self, z: FloatArray) -> FloatArray:
+        """Hamiltonian eigenvalues ``μ`` (k_h,) at ``z`` (n,)."""
+        z = _check_z(z, self.n)
+        return self.solve_potential(self.potential(z))[0]
+
+    def energy_from_eigenvalues(self, mu: FloatArray) -> float:
+        """``Σ ω_j (μ_j - λ_j)^2`` for ``mu`` (k_h,)."""
+        return float(np.sum(self.omega * (mu - self.lam) ** 2))
+
+    def energy(self, z: FloatArray) -> float:
+        """R(z) for ``z`` (n,)."""
+        return self.energy_from_eigenvalues(self.eigenvalues(z))
+
+    def energy_and_grad(self, z: FloatArray) -> tuple[float, FloatArray]:
+        """R(z) and its gradient.
+
+        Parameters
+        ----------
+        z : (n,) ndarray
+
+        Returns
+        -------
+        energy : float
+        grad : (n,) ndarray
+            ``∂R/∂z_v = -(τ/2)(1 - tanh^2 z_v) Σ_j 2 ω_j (μ_j - λ_j) S_vv ε_j(v)^2``.
+        """
+        z = _check_z(z, self.n)
+        th = np.tanh(z)
+        V = 0.5 * self.tau * (1.0 - th)
+        mu, Y = self.solve_potential(V)
+        r = mu - self.lam
+        dV = (Y**2) @ (2.0 * self.omega * r)
+        grad = dV * (-0.5 * self.tau * (1.0 - th * th))
+        return float(np.sum(self.omega * r * r)), grad
+
+
+class PartRegularizerSet:
+    """``Σ_i R_part,i`` for several parts sharing one reduced basis of the full shape.
+
+    Parameters
+    ----------
+    full : Shape
+    parts : sequence of Shape
+    config : HamiltonianConfig, optional
+    """
+
+    def __init__(
+        self, full: Shape, parts: Sequence[Shape], config: HamiltonianConfig | None = None
+    ):
+        self.config = config or HamiltonianConfig()
+        basis = (
+            ReducedHamiltonianBasis(full, self.config.basis_size)
+            if self.config.mode == "reduced"
+            else None
+        )
+        self.regularizers = [PartRegularizer(full, p, self.config, basis=basis) for p in parts]
+        self.n = full.n_vertices
+
+    def __len__(self) -> int:
+        return len(self.regularizers)
+
+    def energy_and_grad(self, Z: FloatArray) -> tuple[float, FloatArray, FloatArray]:
+        """Sum of the part energies.
+
+        Parameters
+        ----------
+        Z : (m, n) ndarray
+            One row per part (no null row).
+
+        Returns
+        -------
+        energy : float
+        grad : (m, n) ndarray
+        per_part : (m,) ndarray
+        """
+        Z = np.asarray(Z, dtype=np.float64)
+        m = len(self.regularizers)
+        if Z.shape != (m, self.n):
+            raise InputError(
+                "Z", f"expected shape ({m}, {self.n}) (parts × full vertices), got {Z.shape}"
+            )
+        grad = np.empty_like(Z)
+        per = np.empty(m)
+        for i, reg in enumerate(self.regularizers):
+            per[i], grad[i] = reg.energy_and_grad(Z[i])
+        return float(per.sum()), grad, per
+
+
+# --------------------------------------------------------------------------------------------
+# Stand-alone localisation
+# --------------------------------------------------------------------------------------------
+
+
+def farthest_point_sampling(vertices: FloatArray, count: int, seed: int = 0) -> NDArray[np.int64]:
+    """Euclidean farthest-point sampling.
+
+    Parameters
+    ----------
+    vertices : (n, 3) ndarray
+    count : int
+    seed : int
+        First sample index.
+
+    Returns
+    -------
+    (count,) int64 ndarray
+    """
+    n = len(vertices)
+    count = min(int(count), n)
+    idx = np.empty(count, dtype=np.int64)
+    idx[0] = seed
+    d = np.linalg.norm(vertices - vertices[seed], axis=1)
+    for i in range(1, count):
+        idx[i] = int(np.argmax(d))
+        d = np.minimum(d, np.linalg.norm(vertices - vertices[idx[i]], axis=1))
+    return idx
+
+
+def bump_starts(
+    full: Shape,
+    part_area: float,
+    n_centres: int = 10,
+    widths: Sequence[float] = (1.0, 2.0),
+    amplitude: float = 2.0,
+    both_signs: bool = True,
+) -> list[FloatArray]:
+    """Initial ``z`` from Gaussian bumps at FPS centres (Rampini et al. multistart).
+
+    For centre ``c`` and width ``σ = w·sqrt(part_area)``,
+    ``g = 1 - exp(-|x - c|^2 / (2σ^2))`` and ``z = amplitude·(1 - 2g)`` (η ≈ 1 near ``c``);
+    with ``both_signs`` also ``-z`` (the part is the complement of a bump).
+
+    Returns
+    -------
+    list of (n,) ndarray
+    """
+    if not part_area > 0:
+        raise InputError("part_area", f"must be > 0, got {part_area}")
+    centres = farthest_point_sampling(full.vertices, n_centres)
+    out = []
+    for c in centres:
+        d2 = np.sum((full.vertices - full.vertices[c]) ** 2, axis=1)
+        for w in widths:
+            sig2 = (w * w) * part_area
+            g = 1.0 - np.exp(-d2 / (2.0 * sig2))
+            z = amplitude * (1.0 - 2.0 * g)
+            out.append(z)
+            if both_signs:
+                out.append(-z)
+    return out
+
+
+@dataclass
+class LocalizationResult:
+    """Outcome of :func:`localize_by_spectrum`.
+
+    Attributes
+    ----------
+    z : (n,) ndarray
+        Best indicator variable; the region is ``η(z) > 0.5`` i.e. ``z > 0``.
+    energy : float
+    n_evals : int
+    seconds : float
+    start_energies : (s,) ndarray
+        Energy reached from every start after the screening iterations.
+    """
+
+    z: FloatArray
+    energy: float
+    n_evals: int
+    seconds: float
+    start_energies: FloatArray
+
+
+def _lbfgs(fun: Callable, z0: FloatArray, maxiter: int) -> tuple[FloatArray, float]:
+    res = so.minimize(
+        fun,
+        z0,
+        jac=True,
+        method="L-BFGS-B",
+        options={"maxiter": int(maxiter), "maxcor": 20, "gtol": 1e-10, "ftol": 1e-12},
+    )
+    log.debug("L-BFGS: %d iterations, %d evaluations: %s", res.nit, res.nfev, res.message)
+    return res.x, float(res.fun)
+
+
+def _with_priors(
+    fun: Callable, full: Shape, part_area: float, ms_weight: float, area_weight: float
+) -> Callable:
+    if ms_weight == 0 and area_weight == 0:
+        return fun
+    from .segmentation import MumfordShah
+
+    ms = MumfordShah(full)
+    s = full.mass
+    a_full = float(full.area)
+
+    def objective(z: FloatArray) -> tuple[float, FloatArray]:
+        e, g = fun(z)
+        if ms_weight:
+            em, gm = ms.energy_and_grad(z)
+            e += ms_weight * em
+            g = g + ms_weight * gm
+        if area_weight:
+            th = np.tanh(z)
+            res = (part_area - s @ (0.5 * (th + 1.0))) / a_full
+            e += area_weight * res * res
+            g = g - area_weight * 2.0 * res / a_full * s * 0.5 * (1.0 - th * th)
+        return e, g
+
+    return objective
+
+
+def localize_by_spectrum(
+    full: Shape,
+    part: Shape,
+    config: HamiltonianConfig | None = None,
+    z0: FloatArray | None = None,
+    maxiter: int = 200,
+    n_bump_centres: int = 0,
+    screen_iter: int = 20,
+    polish_exact_iter: int = 0,
+    return_info: bool = False,
+    basis: ReducedHamiltonianBasis | None = None,
+    ms_weight: float = 0.0,
+    area_weight: float = 0.0,
+) -> FloatArray | LocalizationResult:
+    """Localise a part on the full shape with ``R_part`` alone (L-BFGS on ``z``).
+
+    Parameters
+    ----------
+    full, part : Shape
+        Same units.
+    config : HamiltonianConfig, optional
+    z0 : (n,) ndarray, optional
+        Start; default ``z = 2`` everywhere (η ≈ 0.98, V ≈ 0).
+    maxiter : int
+        L-BFGS iterations of the final run.
+    n_bump_centres : int
+        If > 0, also start from :func:`bump_starts` (2 widths × 2 signs per centre), run
+        ``screen_iter`` iterations from every start and continue the lowest-energy one.
+    screen_iter : int
+    polish_exact_iter : int
+        If > 0 (reduced mode), finish with that many iterations of the exact path.
+    return_info : bool
+        Return a :class:`LocalizationResult` instead of ``z``.
+    basis : ReducedHamiltonianBasis, optional
+        Shared reduced basis.
+    ms_weight, area_weight : float
+        Optional Mumford–Shah and area terms (:mod:`spfc_core.segmentation`) added to R:
+        R alone is under-determined (k_h equations for n unknowns) and reaches R ≈ 0 with a
+        soft, non-binary potential; these priors make ``{z > 0}`` a compact region.
+
+    Returns
+    -------
+    z : (n,) ndarray, or LocalizationResult
+    """
+    cfg = config or HamiltonianConfig()
+    t0 = time.perf_counter()
+    reg = PartRegularizer(full, part, cfg, basis=basis)
+    n = full.n_vertices
+    objective = _with_priors(reg.energy_and_grad, full, part.area, ms_weight, area_weight)
+    starts = [np.full(n, 2.0) if z0 is None else _check_z(z0, n, "z0").copy()]
+    if n_bump_centres > 0:
+        starts += bump_starts(full, part.area, n_bump_centres)
+    if len(starts) > 1:
+        screened = [_lbfgs(objective, s, screen_iter) for s in starts]
+        energies = np.array([e for _, e in screened])
+        best = int(np.argmin(energies))
+        z, e = _lbfgs(objective, screened[best][0], max(maxiter - screen_iter, 1))
+        log.info(
+            "localize_by_spectrum: best start %d of %d (screen energy %.4g)",
+            best,
+            len(starts),
+            energies[best],
+        )
+    else:
+        z, e = _lbfgs(objective, starts[0], maxiter)
+        energies = np.array([e])
+    n_evals = reg.n_evals
+    if polish_exact_iter > 0 and cfg.mode == "reduced":
+        exact = PartRegularizer(
+            full,
+            None,
+            HamiltonianConfig(
+                k_h=cfg.k_h,
+                tau_factor=cfg.tau_factor,
+                tau_reference=cfg.tau_reference,
+                basis_size=cfg.basis_size,
+                mode="exact",
+                exact_tol=cfg.exact_tol,
+            ),
+            part_eigenvalues=reg.lam,
+        )
+        exact.tau = reg.tau
+        z, e = _lbfgs(
+            _with_priors(exact.energy_and_grad, full, part.area, ms_weight, area_weight),
+            z,
+            polish_exact_iter,
+        )
+        n_evals += exact.n_evals
+    seconds = time.perf_counter() - t0
+    log.info("localize_by_spectrum: R = %.4g after %d evaluations, %.1f s", e, n_evals, seconds)
+    if return_info:
+        return LocalizationResult(z, e, n_evals, seconds, energies)
+    return z

@@ -1,0 +1,179 @@
+"""End-to-end matching: ``match(full, parts, config, callback, cancel) -> MatchResult``.
+
+Stages: normalisation → solver (Algorithm 1: Q-step / z-step) → refinement (Regularized
+ZoomOut, ZoomOut, ICP or none). Progress goes to ``callback`` as
+:class:`~spfc_core.progress.Snapshot` objects; ``cancel`` (a :class:`threading.Event` or a
+callable) stops the run with :class:`~spfc_core.errors.Cancelled`.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .config import MatchConfig
+from .errors import InputError
+from .mesh import Shape
+from .progress import CancelLike, Reporter, Snapshot
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class PartResult:
+    """Result for one part.
+
+    Attributes
+    ----------
+    name : str
+    p2p : (n_i,) int64 ndarray
+        Final point map part vertex → full vertex (−1 = no match).
+    p2p_solver : (n_i,) int64 ndarray
+        The solver's initial point map (nearest neighbour in the new bases), before refinement.
+    eta : (n_full,) float32 ndarray
+        Indicator η(z_i) of the part's region on the full shape.
+    C : (k, k) ndarray
+        Functional map in the original bases, part coefficients → full coefficients.
+    Q : (k, r) ndarray
+        Basis transformation on the Stiefel manifold.
+    r : int
+        Estimated rank (Eq. 35).
+    """
+
+    name: str
+    p2p: NDArray[np.int64]
+    p2p_solver: NDArray[np.int64]
+    eta: NDArray[np.float32]
+    C: NDArray[np.float64]
+    Q: NDArray[np.float64]
+    r: int
+
+
+@dataclass
+class MatchResult:
+    """Output of :func:`match`.
+
+    Attributes
+    ----------
+    parts : list of PartResult
+    eta_null : (n_full,) float32 ndarray
+        Indicator of the null segment X'_0 (what no part covers).
+    labels : (n_full,) int64 ndarray
+        Segmentation of the full shape: 0 = null, i = part i (1-based), by largest η.
+    energies : list of dict
+        Energy terms after every outer iteration of the solver.
+    timings : dict of str to float
+        Seconds per stage (``setup``, ``solver``, ``refine``, ``total``).
+    config : MatchConfig
+    scale : float
+        Length factor applied to every shape (1/sqrt(area(full))).
+    """
+
+    parts: list[PartResult]
+    eta_null: NDArray[np.float32]
+    labels: NDArray[np.int64]
+    energies: list[dict] = field(default_factory=list)
+    timings: dict[str, float] = field(default_factory=dict)
+    config: MatchConfig = field(default_factory=MatchConfig)
+    scale: float = 1.0
+
+    @property
+    def p2p(self) -> list[NDArray[np.int64]]:
+        return [p.p2p for p in self.parts]
+
+    @property
+    def etas(self) -> NDArray[np.float32]:
+        """(m + 1, n_full) float32: row 0 = null segment, row i = part i."""
+        return np.vstack([self.eta_null[None]] + [p.eta[None] for p in self.parts])
+
+
+def check_problem(full: Shape, parts: list[Shape]) -> None:
+    """Validate a matching problem; raise :class:`InputError` naming the offending file."""
+    if not isinstance(full, Shape):
+        raise InputError("full", f"expected a Shape, got {type(full).__name__}")
+    if not parts:
+        raise InputError("parts", "at least one part is needed")
+    for p in parts:
+        if not isinstance(p, Shape):
+            raise InputError("parts", f"expected Shapes, got {type(p).__name__}")
+        if p.area > 1.05 * full.area:
+            raise InputError(
+                p.source,
+                f"part {p.name!r} has a larger area ({p.area:.4g}) than the full shape "
+                f"{full.name!r} ({full.area:.4g}); is the full shape given first, and are both "
+                "in the same units?",
+            )
+    total = sum(p.area for p in parts)
+    if total > 1.5 * full.area:
+        raise InputError("parts", f"the parts' total area ({total:.4g}) exceeds the full shape's "
+                         f"({full.area:.4g}) by more than 50 %: parts must not overlap")
+
+
+def match(
+    full: Shape,
+    parts: list[Shape],
+    config: MatchConfig | None = None,
+    callback: Callable[[Snapshot], None] | None = None,
+    cancel: CancelLike = None,
+) -> MatchResult:
+    """Match parts to a full shape: solver then refinement.
+
+    Parameters
+    ----------
+    full : Shape
+        The full (reference) shape, in any units.
+    parts : list of Shape
+        Parts in the same units as ``full``.
+    config : MatchConfig, optional
+    callback : callable, optional
+        Receives :class:`Snapshot` objects (stages ``"setup"``, ``"q-step"``, ``"z-step"``,
+        ``"solver"``, ``"zoomout"``, ``"done"``).
+    cancel : threading.Event or callable, optional
+        Checked at least every 0.2 s; raises :class:`~spfc_core.errors.Cancelled`.
+
+    Returns
+    -------
+    MatchResult
+    """
+    from .refine import refine
+    from .solver import solve
+
+    config = config or MatchConfig()
+    check_problem(full, parts)
+    reporter = Reporter(callback, cancel)
+    t0 = time.perf_counter()
+    state = solve(full, parts, config.solver, reporter)
+    t1 = time.perf_counter()
+    p2p = refine(state, config.refine, reporter)
+    t2 = time.perf_counter()
+    results = [
+        PartResult(
+            name=part.name,
+            p2p=p2p[i],
+            p2p_solver=state.p2p[i],
+            eta=state.etas[i + 1].astype(np.float32),
+            C=state.C[i],
+            Q=state.Q[i],
+            r=int(state.r[i]),
+        )
+        for i, part in enumerate(parts)
+    ]
+    timings = dict(state.timings)
+    timings.update(solver=t1 - t0, refine=t2 - t1, total=t2 - t0)
+    result = MatchResult(
+        parts=results,
+        eta_null=state.etas[0].astype(np.float32),
+        labels=np.argmax(state.etas, axis=0).astype(np.int64),
+        energies=state.energy_history,
+        timings=timings,
+        config=config,
+        scale=state.scale,
+    )
+    reporter.emit("done", outer=len(state.energy_history), eta=result.etas.copy(),
+                  p2p=[x.copy() for x in p2p], message="finished")
+    return result

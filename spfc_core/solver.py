@@ -1,0 +1,310 @@
+"""Algorithm 1 of SPFC: alternate the Q-step (FSPM data term on the Stiefel manifold, MADMM)
+and a joint z-step over all parts' indicators (data term, Hamiltonian part regulariser,
+Mumford–Shah, partition of unity and area penalties; L-BFGS with analytic gradients).
+
+Indicators live on the full shape: η(z_i) = ½(tanh z_i + 1), row 0 = null segment X'_0.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.optimize as so
+from numpy.typing import NDArray
+
+from .config import DescriptorConfig, SolverConfig
+from .dataterm import (
+    EtaDataTerm,
+    estimate_rank,
+    full_coefficients,
+    functional_map_from_q,
+    part_coefficients,
+    pointmap_from_q,
+    solve_q,
+)
+from .errors import Cancelled, InputError
+from .mesh import Shape, normalize_together
+from .progress import Reporter
+
+log = logging.getLogger(__name__)
+
+#: z is clipped to this range: η(±Z_MAX) = 0.5 ± 0.5·tanh(Z_MAX) stays away from exact 0/1
+#: so gradients never vanish completely.
+Z_MAX = 4.0
+
+
+@dataclass
+class SolverState:
+    """Everything the solver produced (in the problem's normalised units).
+
+    Attributes
+    ----------
+    full : Shape
+        Normalised full shape (area 1).
+    parts : list of Shape
+        Normalised parts (same factor).
+    scale : float
+        Length factor applied to all shapes.
+    evals_full : (k,) ndarray
+    evecs_full : (n, k) ndarray
+    evecs_parts : list of (n_i, k) ndarray
+    r : list of int
+    Q : list of (k, r_i) ndarray
+    C : list of (k, k) ndarray
+        Functional maps part → full in the original bases.
+    p2p : list of (n_i,) int64 ndarray
+        Nearest-neighbour point maps in the new bases.
+    Z : (m + 1, n) ndarray
+    etas : (m + 1, n) ndarray
+    energy_history : list of dict
+    timings : dict
+    """
+
+    full: Shape
+    parts: list[Shape]
+    scale: float
+    evals_full: NDArray
+    evecs_full: NDArray
+    evals_parts: list[NDArray]
+    evecs_parts: list[NDArray]
+    r: list[int]
+    Q: list[NDArray] = field(default_factory=list)
+    C: list[NDArray] = field(default_factory=list)
+    p2p: list[NDArray] = field(default_factory=list)
+    Z: NDArray | None = None
+    etas: NDArray | None = None
+    energy_history: list[dict] = field(default_factory=list)
+    timings: dict = field(default_factory=dict)
+
+
+def eta_of(z: NDArray) -> NDArray:
+    """η(z) = ½(tanh z + 1)."""
+    return 0.5 * (np.tanh(z) + 1.0)
+
+
+def z_of(eta: NDArray) -> NDArray:
+    """Inverse of :func:`eta_of`, clipped to ±Z_MAX."""
+    e = np.clip(eta, 0.5 - 0.5 * np.tanh(Z_MAX), 0.5 + 0.5 * np.tanh(Z_MAX))
+    return np.clip(np.arctanh(2.0 * e - 1.0), -Z_MAX, Z_MAX)
+
+
+def compute_descriptors(full: Shape, parts: list[Shape], cfg: DescriptorConfig,
+                        evals_full: NDArray, evecs_full: NDArray,
+                        eig_parts: list[tuple[NDArray, NDArray]]) -> tuple[NDArray, list[NDArray]]:
+    """Descriptors of the full shape and the parts (same radius / energies for all).
+
+    Returns
+    -------
+    G : (n, d) ndarray
+    F : list of (n_i, d) ndarray
+    """
+    from . import descriptors as dsc
+
+    if cfg.kind == "shot":
+        radius = dsc.shot_radius(full, cfg.shot_radius)
+        kw = dict(radius=radius, n_bins=cfg.shot_bins, variant=cfg.shot_variant)
+        return dsc.shot(full, **kw), [dsc.shot(p, **kw) for p in parts]
+    if cfg.kind == "wks":
+        energies, sigma = dsc.wks_energies(evals_full, cfg.wks_energies)
+        g = dsc.wks(evals_full, evecs_full, energies=energies, sigma=sigma)
+        f = [dsc.wks(ev, vec, energies=energies, sigma=sigma) for ev, vec in eig_parts]
+        return g, f
+    raise InputError("descriptors.kind", f"unknown descriptor {cfg.kind!r}; use 'shot' or 'wks'")
+
+
+class ZStep:
+    """The joint z-step objective over Z (m + 1, n), row 0 = null segment.
+
+    Parameters
+    ----------
+    data_terms : list of EtaDataTerm
+        One per part, built for the current Q_i.
+    regularizers : PartRegularizerSet or None
+        R_part (γ1 = 0 → None).
+    segmentation : SegmentationTerms
+    gamma1 : float
+    reporter : Reporter
+    """
+
+    def __init__(self, data_terms, regularizers, segmentation, gamma1: float, reporter: Reporter):
+        self.data_terms = data_terms
+        self.regularizers = regularizers
+        self.segmentation = segmentation
+        self.gamma1 = gamma1
+        self.reporter = reporter
+        self.last_terms: dict[str, float] = {}
+        self.n_evals = 0
+
+    def __call__(self, zflat: NDArray) -> tuple[float, NDArray]:
+        self.reporter.check()
+        m1 = len(self.data_terms) + 1
+        Z = zflat.reshape(m1, -1)
+        th = np.tanh(Z)
+        eta = 0.5 * (th + 1.0)
+        deta = 0.5 * (1.0 - th * th)
+        grad = np.zeros_like(Z)
+        data_total = 0.0
+        for i, term in enumerate(self.data_terms, start=1):
+            val, g = term(eta[i])
+            data_total += val
+            grad[i] += g * deta[i]
+        rpart = 0.0
+        if self.regularizers is not None and self.gamma1 > 0:
+            rpart, g_r, _ = self.regularizers.energy_and_grad(Z[1:])
+            grad[1:] += self.gamma1 * g_r
+        seg, g_s, seg_terms = self.segmentation.energy_and_grad(Z)
+        grad += g_s
+        total = data_total + self.gamma1 * rpart + seg
+        self.last_terms = {"data": data_total, "rpart": rpart, **seg_terms, "z_total": total}
+        self.n_evals += 1
+        return total, grad.ravel()
+
+
+def _initial_Z(state: SolverState, A: list[NDArray], init: str) -> NDArray:
+    """Initial indicators (see :class:`~spfc_core.config.SolverConfig.init`)."""
+    n = state.full.n_vertices
+    m = len(state.parts)
+    etas = np.ones((m + 1, n))
+    if init == "transport":
+        for i, part in enumerate(state.parts):
+            # The part's constant function carried to Y through the new basis Φ_Y Q_i.
+            ones_coef = state.evecs_parts[i].T @ part.mass
+            u = state.evecs_full @ (state.Q[i] @ ones_coef[: state.r[i]])
+            etas[i + 1] = np.clip(u, 0.02, 0.98)
+    elif init != "ones":
+        raise InputError("solver.init", f"unknown init {init!r}; use 'transport' or 'ones'")
+    etas[0] = np.clip(1.0 - etas[1:].sum(axis=0), 0.02, 0.98)
+    return z_of(etas)
+
+
+def _q_step(state: SolverState, A, G, cfg: SolverConfig, reporter: Reporter, outer: int) -> float:
+    total = 0.0
+    for i in range(len(state.parts)):
+        B = full_coefficients(state.evecs_full, state.full.mass, G, state.etas[i + 1])
+
+        def cb(info: dict, i: int = i) -> None:
+            kind = "MADMM" if info.get("stage") == "q_outer" else "CG"
+            reporter.emit("q-step", outer=outer, inner=int(info.get("iteration", 0)),
+                          energies={f"q{i + 1}": float(info.get("energy", np.nan))},
+                          message=f"Q-step part {i + 1}/{len(state.parts)} ({kind})")
+
+        sol = solve_q(A[i], B, state.evals_full, state.r[i], cfg.data, Q0=state.Q[i],
+                      callback=cb, cancel=reporter.cancelled)
+        state.Q[i] = sol.Q
+        total += sol.energy
+    return total
+
+
+def _z_step(state: SolverState, A, G, cfg: SolverConfig, regularizers, segmentation,
+            reporter: Reporter, outer: int) -> dict:
+    data_terms = [
+        EtaDataTerm(state.Q[i], A[i], state.evecs_full, state.full.mass, G, state.r[i],
+                    cfg.data.alpha)
+        for i in range(len(state.parts))
+    ]
+    objective = ZStep(data_terms, regularizers, segmentation, cfg.gamma1, reporter)
+    it = [0]
+
+    def cb(xk: NDArray) -> None:
+        it[0] += 1
+        eta = eta_of(xk.reshape(state.Z.shape)).astype(np.float32)
+        reporter.emit("z-step", outer=outer, inner=it[0], energies=dict(objective.last_terms),
+                      eta=eta, message=f"z-step {it[0]}")
+
+    bounds = [(-Z_MAX, Z_MAX)] * state.Z.size
+    res = so.minimize(objective, state.Z.ravel(), jac=True, method="L-BFGS-B", bounds=bounds,
+                      callback=cb, options={"maxiter": cfg.z_maxiter, "maxcor": 10})
+    state.Z = res.x.reshape(state.Z.shape)
+    state.etas = eta_of(state.Z)
+    objective(res.x)  # refresh last_terms at the accepted point
+    return dict(objective.last_terms)
+
+
+def solve(full: Shape, parts: list[Shape], cfg: SolverConfig | None = None,
+          reporter: Reporter | None = None) -> SolverState:
+    """Run Algorithm 1.
+
+    Parameters
+    ----------
+    full : Shape
+    parts : list of Shape
+        In the same units as ``full``; normalised together inside.
+    cfg : SolverConfig, optional
+    reporter : Reporter, optional
+        Progress callback and cancel flag.
+
+    Returns
+    -------
+    SolverState
+    """
+    from .hamiltonian import PartRegularizerSet
+    from .segmentation import SegmentationTerms
+
+    cfg = cfg or SolverConfig()
+    reporter = reporter or Reporter()
+    t0 = time.perf_counter()
+    reporter.emit("setup", message="eigen-decompositions")
+    full_n, parts_n, scale = normalize_together(full, parts)
+    k = cfg.k
+    evals_full, evecs_full = full_n.eigenpairs(k)
+    eig_parts = []
+    for p in parts_n:
+        reporter.check()
+        eig_parts.append(p.eigenpairs(k))
+    state = SolverState(full_n, parts_n, scale, evals_full, evecs_full,
+                        [e for e, _ in eig_parts], [v for _, v in eig_parts],
+                        [estimate_rank(e, evals_full) for e, _ in eig_parts])
+    reporter.emit("setup", message="descriptors")
+    G, F = compute_descriptors(full_n, parts_n, cfg.descriptors, evals_full, evecs_full, eig_parts)
+    A = [part_coefficients(state.evecs_parts[i], p.mass, F[i]) for i, p in enumerate(parts_n)]
+    reporter.emit("setup", message="part regulariser")
+    regularizers = (PartRegularizerSet(full_n, parts_n, cfg.hamiltonian)
+                    if cfg.gamma1 > 0 else None)
+    seg_cfg = cfg.segmentation
+    if not cfg.joint:
+        import dataclasses
+
+        seg_cfg = dataclasses.replace(seg_cfg, partition_weight=0.0)
+    segmentation = SegmentationTerms(full_n, np.array([p.area for p in parts_n]), seg_cfg)
+    state.timings["setup"] = time.perf_counter() - t0
+
+    # Algorithm 1: η = 1, Q = [I_r; 0], first Q-step, then alternate.
+    n = full_n.n_vertices
+    state.Q = [np.eye(k, r) for r in state.r]
+    state.etas = np.ones((len(parts_n) + 1, n))
+    state.Z = z_of(state.etas)
+    t1 = time.perf_counter()
+    q_energy = _q_step(state, A, G, cfg, reporter, outer=0)
+    state.Z = _initial_Z(state, A, cfg.init)
+    state.etas = eta_of(state.Z)
+    reporter.emit("solver", outer=0, eta=state.etas.astype(np.float32),
+                  energies={"q": q_energy}, message="initialised")
+    prev = np.inf
+    for outer in range(1, cfg.max_outer + 1):
+        terms = _z_step(state, A, G, cfg, regularizers, segmentation, reporter, outer)
+        q_energy = _q_step(state, A, G, cfg, reporter, outer)
+        terms["q"] = q_energy
+        total = terms["z_total"] - terms["data"] + q_energy
+        terms["total"] = total
+        state.energy_history.append(terms)
+        reporter.emit("solver", outer=outer, eta=state.etas.astype(np.float32),
+                      energies=dict(terms), message=f"outer iteration {outer}/{cfg.max_outer}")
+        if np.isfinite(prev) and prev - total < cfg.tol * max(abs(prev), 1e-12):
+            break
+        prev = total
+    state.timings["solver_loop"] = time.perf_counter() - t1
+
+    for i, p in enumerate(parts_n):
+        region = full_n.grow(state.etas[i + 1] > 0.5, 3)
+        if region.sum() < 3:
+            region = None
+        state.p2p.append(pointmap_from_q(state.Q[i], state.evecs_parts[i], evecs_full,
+                                         state.r[i], target_mask=region))
+        state.C.append(functional_map_from_q(state.Q[i]))
+    return state
+
+
+__all__ = ["SolverState", "ZStep", "solve", "eta_of", "z_of", "Cancelled"]
