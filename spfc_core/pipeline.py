@@ -177,3 +177,23 @@ def match(
     reporter.emit("done", outer=len(state.energy_history), eta=result.etas.copy(),
                   p2p=[x.copy() for x in p2p], message="finished")
     return result
+
+
+def fast_test_config() -> MatchConfig:
+    """A cheap configuration for tests and smoke runs (few iterations, WKS descriptors).
+
+    Results are worse than with the defaults; use it to exercise the machinery, not to
+    measure accuracy.
+    """
+    import dataclasses
+
+    cfg = MatchConfig()
+    s = cfg.solver
+    s.k = 40
+    s.max_outer = 1
+    s.z_maxiter = 10
+    s.descriptors = dataclasses.replace(s.descriptors, kind="wks", wks_energies=40)
+    s.data = dataclasses.replace(s.data, max_outer=20, inner_iters=5)
+    s.hamiltonian = dataclasses.replace(s.hamiltonian, basis_size=60, k_h=10)
+    cfg.refine.zoomout = dataclasses.replace(cfg.refine.zoomout, k0=6)
+    return cfg
