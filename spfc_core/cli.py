@@ -1,6 +1,10 @@
 """The ``spfc`` command line.
 
-Exit codes: 0 success, 2 bad input (the message names the file and the problem), 130 Ctrl-C.
+Subcommands: ``info``, ``match``, ``demo``, ``make-multipart``, ``bench``.
+
+Exit codes: 0 success, 1 some benchmark problems failed (``bench``; the others are stored),
+2 bad input (the message names the file and the problem), 130 Ctrl-C (``match`` then leaves no
+output files; ``bench`` keeps the problems that finished).
 """
 
 from __future__ import annotations
@@ -16,11 +20,11 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .errors import InputError, MeshWarning
+from .errors import Cancelled, InputError, MeshWarning
 
 log = logging.getLogger("spfc")
 
-EXIT_OK, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 2, 130
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 
 def _cmd_info(args: argparse.Namespace) -> int:
@@ -45,26 +49,204 @@ def _cmd_info(args: argparse.Namespace) -> int:
             t0 = time.perf_counter()
             evals, _ = shape.eigenpairs(args.k)
             info["eigen_seconds"] = round(time.perf_counter() - t0, 3)
-            info["eigenvalues_unit_area"] = (evals[: min(10, args.k)] * shape.area).round(4).tolist()
+            unit = evals[: min(10, args.k)] * shape.area
+            info["eigenvalues_unit_area"] = unit.round(4).tolist()
         print(json.dumps(info, indent=2))
+    return EXIT_OK
+
+
+class _Progress:
+    """tqdm progress on stderr fed by pipeline snapshots (a no-op with ``quiet``)."""
+
+    def __init__(self, quiet: bool, desc: str = "spfc"):
+        self.bar = None
+        if not quiet:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=None, desc=desc, unit="step", file=sys.stderr,
+                            dynamic_ncols=True, leave=False, mininterval=0.5)
+
+    def __call__(self, snap) -> None:
+        if self.bar is None:
+            return
+        self.bar.set_description(snap.stage, refresh=False)
+        post = {"outer": snap.outer}
+        if snap.energies:
+            key = "total" if "total" in snap.energies else next(iter(snap.energies))
+            post[key] = f"{snap.energies[key]:.4g}"
+        if snap.k_full:
+            post["k"] = snap.k_full
+        self.bar.set_postfix(post, refresh=False)
+        self.bar.update(1)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+
+
+def _config_from_args(args: argparse.Namespace):
+    from .config import MatchConfig
+
+    cfg = MatchConfig.from_file(args.config) if getattr(args, "config", None) else MatchConfig()
+    if getattr(args, "refine", None):
+        cfg.refine.method = args.refine
+    if getattr(args, "seed", None) is not None:
+        cfg.solver.seed = int(args.seed)
+    return cfg
+
+
+def _run_match(full, parts, cfg, quiet: bool):
+    from .errors import Cancelled
+    from .pipeline import match
+
+    bar = _Progress(quiet)
+    try:
+        return match(full, parts, cfg, callback=bar)
+    except Cancelled:
+        raise KeyboardInterrupt from None
+    finally:
+        bar.close()
+
+
+def _fmt(x, spec: str = ".4f") -> str:
+    return "n/a" if x is None or (isinstance(x, float) and not np.isfinite(x)) else format(x, spec)
+
+
+def _print_evaluation(evaluation: dict, timings: dict) -> None:
+    for row in evaluation["parts"]:
+        print(f"  {row['name']}: mean geodesic error {_fmt(row['mean_geodesic_error'])}, "
+              f"<0.05: {_fmt(row['frac_below_0.05'], '.1%')}, "
+              f"<0.075: {_fmt(row['frac_below_0.075'], '.1%')}, IoU {_fmt(row['iou'], '.3f')}")
+    al = evaluation["all"]
+    print(f"  all parts: mean geodesic error {_fmt(al['mean_geodesic_error'])}, "
+          f"mean IoU {_fmt(al['mean_iou'], '.3f')}")
+    print("  time: " + ", ".join(f"{k} {v:.2f} s" for k, v in timings.items()
+                                 if isinstance(v, int | float)))
+
+
+def _cmd_match(args: argparse.Namespace) -> int:
+    import shlex
+
+    from .datasets import load_ground_truth
+    from .export import evaluate_result, export_result
+    from .mesh import load_mesh
+    from .pipeline import check_problem
+
+    t0 = time.perf_counter()
+    cfg = _config_from_args(args)
+    full = load_mesh(args.full)
+    parts = [load_mesh(p) for p in args.parts]
+    gts = None
+    if args.gt:
+        if len(args.gt) != len(parts):
+            raise InputError("--gt", f"got {len(args.gt)} ground-truth files for {len(parts)} "
+                             "parts; give one per part, in the same order")
+        gts = [load_ground_truth(g, full, part) for g, part in zip(args.gt, parts, strict=True)]
+    check_problem(full, parts)
+    t1 = time.perf_counter()
+    result = _run_match(full, parts, cfg, args.quiet)
+    t2 = time.perf_counter()
+    evaluation = evaluate_result(full, parts, result, gts) if gts is not None else None
+    t3 = time.perf_counter()
+    extra = {
+        "command": shlex.join(["spfc", *(args.argv or [])]),
+        "inputs": {"full": str(args.full), "parts": [str(p) for p in args.parts],
+                   "gt": [str(g) for g in args.gt or []],
+                   "config": str(args.config) if args.config else None},
+        "timings": {"load": t1 - t0, "match": t2 - t1, "evaluate": t3 - t2},
+    }
+    files = export_result(args.output, full, parts, result, evaluation=evaluation,
+                          report_extra=extra)
+    if not args.quiet:
+        print(f"wrote {len(parts)} maps, result.npz, segmentation.ply and report.json to "
+              f"{files['report'].parent}")
+        if evaluation is not None:
+            _print_evaluation(evaluation, {"match": t2 - t1, "total": time.perf_counter() - t0})
     return EXIT_OK
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
     from .demo import load_demo
-    from .evaluate import GeodesicEvaluator, indicator_iou, summarize_errors
+    from .export import evaluate_result, export_result
 
+    t0 = time.perf_counter()
     problem = load_demo()
-    evaluator = GeodesicEvaluator(problem.full)
-    print(f"demo: full {problem.full.n_vertices} vertices, {problem.n_parts} parts")
-    regions = problem.part_regions()
-    for part, gt, region in zip(problem.parts, problem.gts, regions, strict=True):
-        err = evaluator.errors(gt.vertex_map, gt.vertex_map)
-        summary = summarize_errors(err)
-        iou = indicator_iou(problem.full, region.astype(float), region)
-        print(f"  {part.name}: {part.n_vertices} vertices, ground truth vs itself: "
-              f"mean error {summary['mean_geodesic_error']:.4f}, IoU {iou:.3f}")
-    print("  (the solver and refinement stages are not wired into `spfc demo` yet)")
+    cfg = _config_from_args(args)
+    print(f"demo: full {problem.full.n_vertices} vertices, {problem.n_parts} parts "
+          f"({', '.join(f'{p.name} {p.n_vertices}' for p in problem.parts)}); "
+          f"refine {cfg.refine.method}")
+    t1 = time.perf_counter()
+    result = _run_match(problem.full, problem.parts, cfg, args.quiet)
+    t2 = time.perf_counter()
+    evaluation = evaluate_result(problem.full, problem.parts, result, problem.gts)
+    t3 = time.perf_counter()
+    _print_evaluation(evaluation, {"load": t1 - t0, "match": t2 - t1, "evaluate": t3 - t2})
+    if args.output:
+        files = export_result(args.output, problem.full, problem.parts, result,
+                              evaluation=evaluation,
+                              report_extra={"command": "spfc demo", "timings": {
+                                  "load": t1 - t0, "match": t2 - t1, "evaluate": t3 - t2}})
+        print(f"  wrote {files['report'].parent}")
+    return EXIT_OK
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    import shlex
+
+    from .bench import BenchSpec, method_config, resolve_root, run_bench
+
+    base = _config_from_args(argparse.Namespace(config=args.config, refine=None, seed=None))
+    cfg = method_config(args.method, base, refine=args.refine, seed=args.seed)
+    spec = BenchSpec(
+        protocol=args.protocol,
+        root=resolve_root(args.protocol, args.root),
+        subset=args.subset,
+        classes=args.classes,
+        limit=args.limit,
+        per_class=args.per_class,
+        parts=args.parts,
+        split_seed=args.split_seed,
+        holes=args.holes,
+    )
+    bar = None
+    if not args.quiet:
+        from tqdm import tqdm
+
+        bar = tqdm(desc=f"bench {args.protocol}", unit="problem", file=sys.stderr,
+                   dynamic_ncols=True)
+
+    def progress(event: str, row: dict) -> None:
+        if event == "failed":
+            print(f"spfc: warning: {row['name']} failed: {row['error']}", file=sys.stderr)
+        if bar is not None:
+            bar.update(1)
+            if event != "failed":
+                bar.set_postfix(last=row["name"][:30], err=_fmt(row["mean_geodesic_error"]),
+                                refresh=False)
+
+    try:
+        summary = run_bench(spec, method=args.method, config=cfg, outdir=args.output,
+                            jobs=args.jobs, command=shlex.join(["spfc", *(args.argv or [])]),
+                            compare=args.compare or (), progress=progress)
+    finally:
+        if bar is not None:
+            bar.close()
+    line = (f"{args.protocol} / {args.method} + {cfg.refine.method}: "
+            f"{summary['n_problems']} problems, mean geodesic error "
+            f"{_fmt(summary['mean_geodesic_error'])}, "
+            f"<0.05 {_fmt(summary['frac_below_0.05'], '.1%')}, "
+            f"<0.075 {_fmt(summary['frac_below_0.075'], '.1%')}, mean IoU "
+            f"{_fmt(summary['mean_iou'], '.3f')}, {_fmt(summary['seconds_per_problem'], '.1f')} s"
+            "/problem")
+    if "symmetric_mean_geodesic_error" in summary:
+        line += f", symmetric error {_fmt(summary['symmetric_mean_geodesic_error'])}"
+    print(line)
+    print(f"wrote {Path(args.output) / 'summary.json'} and curve.png")
+    if summary["n_failed"]:
+        print(f"spfc: {summary['n_failed']} problems failed (listed in summary.json); "
+              "a rerun retries them", file=sys.stderr)
+        return EXIT_FAILED
     return EXIT_OK
 
 
@@ -115,8 +297,52 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-k", type=int, default=0, help="also time k Neumann eigenpairs")
     p.set_defaults(func=_cmd_info)
 
-    p = sub.add_parser("demo", help="load the bundled demo and check its ground truth")
+    refine_choices = ("regzoomout", "zoomout", "icp", "none")
+
+    p = sub.add_parser("match", help="match parts to a full shape and write correspondences")
+    p.add_argument("full", type=Path, help="full shape (OFF/PLY/OBJ/STL, optionally .gz)")
+    p.add_argument("parts", nargs="+", type=Path, help="part meshes")
+    p.add_argument("-o", "--output", required=True, type=Path, help="output folder")
+    p.add_argument("--gt", nargs="+", type=Path, default=None, metavar="FILE",
+                   help="ground truth per part (.map / .baryc_gt[.gz]), in part order")
+    p.add_argument("--config", type=Path, default=None, help="MatchConfig as TOML or JSON")
+    p.add_argument("--refine", choices=refine_choices, default=None)
+    p.add_argument("--seed", type=int, default=None)
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress output")
+    p.set_defaults(func=_cmd_match)
+
+    p = sub.add_parser("demo", help="match the bundled demo headless and print its accuracy")
+    p.add_argument("--config", type=Path, default=None)
+    p.add_argument("--refine", choices=refine_choices, default=None)
+    p.add_argument("--seed", type=int, default=None)
+    p.add_argument("-o", "--output", type=Path, default=None, help="also export the result")
+    p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=_cmd_demo)
+
+    from .bench import METHODS, PROTOCOLS
+
+    p = sub.add_parser("bench", help="run a benchmark protocol (resumable, parallel)")
+    p.add_argument("protocol", choices=PROTOCOLS)
+    p.add_argument("--root", type=Path, default=None,
+                   help="dataset folder (default: $SPFC_DATA) or, for pairs, the CSV file")
+    p.add_argument("-o", "--output", required=True, type=Path)
+    p.add_argument("--subset", choices=("cuts", "holes"), default="cuts")
+    p.add_argument("--classes", nargs="+", default=None, help="SHREC'16 classes")
+    p.add_argument("--limit", type=int, default=None, help="first N problems only")
+    p.add_argument("--per-class", type=int, default=None, help="at most N SHREC'16 partials "
+                   "per class")
+    p.add_argument("--parts", type=int, default=3, help="pieces per multi-part problem")
+    p.add_argument("--split-seed", type=int, default=0, help="seed of the multi-part split")
+    p.add_argument("--holes", type=int, default=0, help="holes per piece (multi-part)")
+    p.add_argument("--method", choices=METHODS, default="spfc")
+    p.add_argument("--refine", choices=refine_choices, default=None)
+    p.add_argument("--config", type=Path, default=None)
+    p.add_argument("--seed", type=int, default=None, help="solver seed")
+    p.add_argument("--jobs", type=int, default=1, help="worker processes")
+    p.add_argument("--compare", nargs="+", type=Path, default=None, metavar="SUMMARY",
+                   help="other summary.json files to draw in curve.png")
+    p.add_argument("-q", "--quiet", action="store_true")
+    p.set_defaults(func=_cmd_bench)
 
     p = sub.add_parser("make-multipart", help="cut a shape with ground truth into parts")
     p.add_argument("shape", type=Path)
@@ -133,7 +359,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)
+    args.argv = argv
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
     warnings.simplefilter("default", MeshWarning)
@@ -143,7 +371,7 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as exc:
         print(f"spfc: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, Cancelled):
         print("spfc: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
 

@@ -1,0 +1,177 @@
+"""Property-based fuzzing of the mesh and ground-truth readers.
+
+On arbitrary bytes, truncated or corrupted valid files (OFF, PLY ascii/binary, OBJ, STL
+ascii/binary, each also gzip-compressed) the readers either return a result or raise their
+documented error (:class:`MeshError` / :class:`GroundTruthError`, both
+:class:`InputError`); any other exception is a bug.
+
+Deterministic by default (``derandomize``); set ``SPFC_FUZZ_EXAMPLES=2000`` (and
+``SPFC_FUZZ_RANDOM=1`` for fresh random examples) for a longer local run.
+"""
+
+from __future__ import annotations
+
+import gzip
+import os
+import warnings
+
+import numpy as np
+import pytest
+import trimesh
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from spfc_core.datasets import read_baryc_gt, read_map, read_vts
+from spfc_core.errors import GroundTruthError, InputError, MeshError
+from spfc_core.mesh import load_mesh
+
+from .meshgen import write_off
+
+N_EXAMPLES = int(os.environ.get("SPFC_FUZZ_EXAMPLES", "150"))
+FUZZ = settings(
+    max_examples=N_EXAMPLES,
+    deadline=None,
+    derandomize=not os.environ.get("SPFC_FUZZ_RANDOM"),
+    database=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+)
+
+MESH_SUFFIXES = [".off", ".ply", ".obj", ".stl"]
+
+
+def _valid_files(folder) -> dict[str, bytes]:
+    """Small valid meshes in every format: name -> bytes (suffix = name's suffix)."""
+    m = trimesh.creation.icosphere(subdivisions=1)
+    off = folder / "valid.off"
+    write_off(off, m.vertices, m.faces)
+    out = {"ascii.off": off.read_bytes()}
+    out["ascii.ply"] = trimesh.exchange.ply.export_ply(m, encoding="ascii")
+    out["binary.ply"] = trimesh.exchange.ply.export_ply(m, encoding="binary")
+    out["mesh.obj"] = trimesh.exchange.obj.export_obj(m).encode()
+    out["binary.stl"] = trimesh.exchange.stl.export_stl(m)
+    out["ascii.stl"] = trimesh.exchange.stl.export_stl_ascii(m).encode()
+    for name, data in out.items():  # sanity: the unmodified files load
+        p = folder / name
+        p.write_bytes(data)
+        assert load_mesh(p).n_vertices == len(m.vertices), name
+    return out
+
+
+@pytest.fixture(scope="module")
+def work(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("fuzz")
+    return folder, _valid_files(folder)
+
+
+def _load_only_mesh_error(path) -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            shape = load_mesh(path)
+        except MeshError as exc:
+            assert str(path) in str(exc), f"message does not name the file: {exc}"
+            return
+    assert shape.n_vertices > 0 and shape.n_faces > 0
+
+
+@FUZZ
+@given(data=st.binary(max_size=600), suffix=st.sampled_from(MESH_SUFFIXES),
+       gz=st.booleans(), header=st.sampled_from([b"", b"OFF\n", b"ply\n", b"solid x\n",
+                                                 b"v 0 0 0\n", b"OFF\n3 1 0\n"]))
+def test_load_mesh_random_bytes(work, data, suffix, gz, header):
+    folder, _ = work
+    path = folder / f"random{suffix}{'.gz' if gz else ''}"
+    payload = header + data
+    path.write_bytes(gzip.compress(payload) if gz and data[:1] != b"\x00" else payload)
+    _load_only_mesh_error(path)
+
+
+@FUZZ
+@given(data=st.data(), gz=st.booleans())
+def test_load_mesh_truncated_or_corrupted_valid_files(work, data, gz):
+    folder, valid = work
+    name = data.draw(st.sampled_from(sorted(valid)), label="file")
+    blob = bytearray(valid[name])
+    action = data.draw(st.sampled_from(["truncate", "flip", "insert", "both"]), label="action")
+    if action in ("flip", "both", "insert"):
+        for _ in range(data.draw(st.integers(1, 8), label="n_edits")):
+            pos = data.draw(st.integers(0, len(blob) - 1), label="pos")
+            byte = data.draw(st.sampled_from(list(b"0123456789 -.e\n\x00\xffnax#")), label="b")
+            if action == "insert":
+                blob.insert(pos, byte)
+            else:
+                blob[pos] = byte
+    if action in ("truncate", "both"):
+        blob = blob[: data.draw(st.integers(0, len(blob)), label="cut")]
+    payload = bytes(blob)
+    if gz:
+        payload = gzip.compress(payload)
+        if data.draw(st.booleans(), label="truncate_gz"):
+            payload = payload[: data.draw(st.integers(0, len(payload)), label="gzcut")]
+    path = folder / ("fuzzed_" + name + (".gz" if gz else ""))
+    path.write_bytes(payload)
+    _load_only_mesh_error(path)
+
+
+_TOKENS = list("0123456789 -+.eE\n\t#xnaif") + ["nan", "inf", "1e999", "99999999999999999999",
+                                                "\r\n", "\x00", "-1", "\n3 ", "1e-400"]
+_TEXT = st.lists(st.sampled_from(_TOKENS), max_size=120).map("".join)
+
+
+def _only_gt_error(fn, *args, **kwargs):
+    try:
+        return fn(*args, **kwargs)
+    except GroundTruthError as exc:
+        assert isinstance(exc, InputError)
+        return None
+
+
+def _write(path, text: str, gz: bool, raw: bytes | None = None) -> None:
+    data = raw if raw is not None else text.encode("utf-8", "surrogatepass")
+    path.write_bytes(gzip.compress(data) if gz else data)
+
+
+@FUZZ
+@given(text=_TEXT, raw=st.one_of(st.none(), st.binary(max_size=200)), gz=st.booleans(),
+       n_part=st.one_of(st.none(), st.integers(0, 20)),
+       n_full=st.one_of(st.none(), st.integers(0, 50)))
+def test_read_map_and_vts(work, text, raw, gz, n_part, n_full):
+    folder, _ = work
+    p = folder / ("fz.map" + (".gz" if gz else ""))
+    _write(p, text, gz, raw)
+    m = _only_gt_error(read_map, p, n_part=n_part, n_full=n_full)
+    if m is not None:
+        assert m.dtype == np.int64 and m.ndim == 1 and (m >= -1).all()
+    q = folder / ("fz.vts" + (".gz" if gz else ""))
+    _write(q, text, gz, raw)
+    v = _only_gt_error(read_vts, q, n_vertices=n_full)
+    if v is not None:
+        assert v.dtype == np.int64 and (v >= 0).all()
+
+
+@pytest.fixture(scope="module")
+def full_shape(work):
+    folder, valid = work
+    return load_mesh(folder / "ascii.off")
+
+
+_ROW = st.tuples(
+    st.one_of(st.integers(-3, 100), st.sampled_from(["x", "1.5", "nan", "1e30"])),
+    st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.sampled_from(["a", "0.5"])),
+    st.floats(-2, 2), st.floats(-2, 2),
+).map(lambda r: " ".join(str(x) for x in r))
+
+
+@settings(FUZZ, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
+                                       HealthCheck.function_scoped_fixture])
+@given(rows=st.lists(_ROW, max_size=12), junk=_TEXT, mode=st.sampled_from(["rows", "junk",
+                                                                           "both"]),
+       gz=st.booleans(), n_part=st.one_of(st.none(), st.integers(0, 12)))
+def test_read_baryc_gt(work, full_shape, rows, junk, mode, gz, n_part):
+    folder, _ = work
+    text = {"rows": "\n".join(rows), "junk": junk, "both": "\n".join(rows) + junk}[mode]
+    p = folder / ("fz.baryc_gt" + (".gz" if gz else ""))
+    _write(p, text, gz)
+    gt = _only_gt_error(read_baryc_gt, p, full_shape, n_part=n_part)
+    if gt is not None:
+        assert gt.vertex_map.max(initial=-1) < full_shape.n_vertices
