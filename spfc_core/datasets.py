@@ -284,6 +284,10 @@ def _as_int(path: str | Path, values: FloatArray, what: str) -> IntArray:
     if bad.any():
         r = int(np.flatnonzero(bad.ravel())[0])
         raise GroundTruthError(path, f"{what} must be integers; row {r + 1} has {values.flat[r]!r}")
+    huge = np.abs(values) > 2.0**62
+    if huge.any():
+        r = int(np.flatnonzero(huge.ravel())[0])
+        raise GroundTruthError(path, f"{what} out of range; row {r + 1} has {values.flat[r]:.6g}")
     return values.astype(np.int64)
 
 
@@ -312,8 +316,10 @@ def _atomic_write_text(path: str | Path, text: str) -> None:
         raise
 
 
-def _file_vertex_count(shape: Shape) -> int:
+def file_vertex_count(shape: Shape) -> int:
     """Number of vertices in ``shape``'s source file (OFF header when readable)."""
+    if shape.n_source_vertices is not None:
+        return int(shape.n_source_vertices)
     fallback = int(shape.vertex_ids.max()) + 1 if shape.n_vertices else 0
     p = Path(shape.source)
     ext, gz = mesh_format(p)
@@ -604,7 +610,7 @@ def write_map(path: str | Path, vertex_map: NDArray) -> None:
 
 def _rows_for_part(path: Path, n_rows: int, part: Shape) -> IntArray:
     """File rows that belong to ``part``'s (kept) vertices; checks the row count."""
-    expected = _file_vertex_count(part)
+    expected = file_vertex_count(part)
     if n_rows != expected:
         raise GroundTruthError(
             path, f"has {n_rows} rows but part {part.name!r} has {expected} vertices in its file"
@@ -646,7 +652,7 @@ def load_ground_truth(
         rows = _rows_for_part(p, gt.n_part, part)
         return gt.restrict(rows).check(full, part)
     if ext == ".map":
-        raw = read_map(p, n_full=_file_vertex_count(full))
+        raw = read_map(p, n_full=file_vertex_count(full))
         rows = _rows_for_part(p, len(raw), part)
         vm = full.from_file_index(raw[rows])
         return GroundTruth(vm, source=str(p)).check(full, part)
@@ -679,8 +685,8 @@ def load_vts_pair(
         ``part.n_vertices`` rows, ``-1`` where no template point covers the vertex.
     """
     src = str(vts_part) if not isinstance(vts_part, np.ndarray) else "<vts array>"
-    n_part_file = _file_vertex_count(part)
-    n_full_file = _file_vertex_count(full)
+    n_part_file = file_vertex_count(part)
+    n_full_file = file_vertex_count(full)
     a = read_vts(vts_part, n_part_file) if not isinstance(vts_part, np.ndarray) else vts_part
     b = read_vts(vts_full, n_full_file) if not isinstance(vts_full, np.ndarray) else vts_full
     if len(a) != len(b):
@@ -923,7 +929,7 @@ class FaustR:
             path = _find_file(self.corres_dir, fname)
             if path is None:
                 raise GroundTruthError(self.corres_dir / fname, "file does not exist")
-            self._vts[key] = read_vts(path, _file_vertex_count(self.shape(i)))
+            self._vts[key] = read_vts(path, file_vertex_count(self.shape(i)))
         return self._vts[key]
 
     def pair_gt(self, i: int, j: int, sym: bool = False) -> GroundTruth:

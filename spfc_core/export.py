@@ -224,9 +224,9 @@ def part_file_stems(parts: Sequence[Shape]) -> list[str]:
 
 
 def _file_rows(part: Shape) -> int:
-    from .datasets import _file_vertex_count
+    from .datasets import file_vertex_count
 
-    return int(_file_vertex_count(part))
+    return int(file_vertex_count(part))
 
 
 def map_in_file_indices(full: Shape, part: Shape, p2p: NDArray) -> NDArray[np.int64]:

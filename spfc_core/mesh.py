@@ -343,6 +343,8 @@ class Shape:
         Where the shape came from (file path or ``"<array>"``); used in messages.
     vertex_ids : (n,) int64 ndarray, optional
         File index of each vertex (identity unless unreferenced vertices were removed).
+    n_source_vertices : int, optional
+        Number of vertices in the source file (≥ n when some were removed).
 
     Notes
     -----
@@ -357,6 +359,7 @@ class Shape:
     name: str = "shape"
     source: str = "<array>"
     vertex_ids: IntArray | None = None
+    n_source_vertices: int | None = None
     _eig_cache: dict = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
@@ -376,7 +379,8 @@ class Shape:
     ) -> Shape:
         """Validate raw arrays (see :func:`validate_arrays`) and build a Shape."""
         verts, tris, ids = validate_arrays(vertices, faces, source)
-        shape = cls(verts, tris, name=name, source=source, vertex_ids=ids)
+        shape = cls(verts, tris, name=name, source=source, vertex_ids=ids,
+                    n_source_vertices=len(vertices))
         if warn_topology:
             shape._warn_topology()
         return shape
@@ -394,7 +398,7 @@ class Shape:
     def scaled(self, factor: float, name: str | None = None) -> Shape:
         """A copy with vertices multiplied by ``factor`` (areas scale by ``factor**2``)."""
         return Shape(self.vertices * factor, self.faces, name or self.name, self.source,
-                     self.vertex_ids)
+                     self.vertex_ids, self.n_source_vertices)
 
     def submesh(self, vertex_mask: NDArray, name: str | None = None) -> tuple[Shape, IntArray]:
         """Sub-mesh of the faces whose three vertices are all in ``vertex_mask``.
