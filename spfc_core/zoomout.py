@@ -24,10 +24,14 @@ Rectangular growth (``algorithms.md`` §7.3): ``k_part`` grows by ``step`` from 
 the partial functional map at size ``k`` (``r = #{λ_i(X) < λ_k(Y)}``, see :func:`estimate_rank`).
 Square growth makes partial maps worse (``peer-baselines.md``).
 
-Speed: intermediate steps run on a random subsample of the part's and the full shape's vertices
-(``n_samples_part``, ``n_samples_full``; ``C`` is then the mass-weighted least-squares fit on the
-samples, as in fast ZoomOut); every ``full_every``-th step and the last step run at full
-resolution. The callback always receives the latest full-resolution point map.
+Speed: growth steps run on an area-weighted subsample of the part's and the full shape's
+vertices (``n_samples_part``, ``n_samples_full``; ``C`` is then the mass-weighted least-squares
+fit on the samples, as in fast ZoomOut); the last ``n_final_full`` growth steps and
+``n_extra_final`` extra iterations at the final size run at full resolution (measured on
+SHREC'16 david_shape_2: a single full-resolution step at the end left 0.25 ×100 mean error vs
+0.13 for full resolution throughout; 2 final + 2 extra full-resolution iterations reach 0.13).
+Nearest neighbours use the certified float32 BLAS backend (:mod:`spfc_core.knn`). The callback
+always receives the latest full-resolution point map.
 """
 
 from __future__ import annotations
@@ -49,7 +53,7 @@ from .rpmr import RPMRConfig, rpmr_align
 log = logging.getLogger(__name__)
 
 #: Query-chunk size (queries x database rows) of one nearest-neighbour call between cancel polls.
-_NN_CHUNK_ENTRIES = 1 << 23
+_NN_CHUNK_ENTRIES = 1 << 25
 
 
 @dataclass
@@ -65,7 +69,8 @@ class ZoomOutConfig:
     step : int
         Growth of ``k_part`` per step.
     method : {"regularized", "knn"}
-        Point-map recovery: nearest neighbours only, or alternating with RPMR.
+        Point-map recovery: nearest neighbours only (default: measured at least as accurate and
+        3x cheaper), or alternating with RPMR.
     rpmr_every : int
         With ``method="regularized"``, steps ``i`` with ``i % rpmr_every == rpmr_every - 1`` use
         RPMR (the paper alternates the two).
@@ -80,16 +85,31 @@ class ZoomOutConfig:
     n_samples_part, n_samples_full : int or None
         Subsample sizes of intermediate steps (None = all vertices).
     full_every : int
-        Every ``full_every``-th step runs at full resolution (the last one always does).
+        Every ``full_every``-th step runs at full resolution (0 = never; the last
+        ``n_final_full`` always do).
     backend : str
         Nearest-neighbour backend (:func:`spfc_core.knn.nearest_neighbors`).
     seed : int
+    n_final_full : int
+        The last ``n_final_full`` growth steps run at full resolution (>= 1; the last always does).
+    n_extra_final : int
+        Extra full-resolution iterations at the final size ``(k_end, k_full)`` (a fixed-point
+        polish; stops early when the map no longer changes).
+    sampling : {"area", "random"}
+        Subsamples: without replacement with probability proportional to vertex area ("area",
+        uniform on the surface) or uniform over vertices ("random").
+    rpmr_steps : int or None
+        With ``method="regularized"``: None = RPMR on every ``rpmr_every``-th step of the whole
+        schedule; ``n > 0`` = only among the first ``n`` steps; ``n < 0`` = only among the last
+        ``|n|`` growth steps (before the extra final iterations). Default -1: on SHREC'16 cuts
+        RPMR on every 2nd step was no more accurate than on the last growth step only, at
+        about 3x the CPU (``benchmarks/bench_zoomout.py``).
     """
 
     k0: int = 10
     k_end: int | None = None
     step: int = 1
-    method: Literal["regularized", "knn"] = "regularized"
+    method: Literal["regularized", "knn"] = "knn"
     rpmr_every: int = 2
     rpmr_k: int = 20
     rpmr: RPMRConfig = field(
@@ -99,9 +119,13 @@ class ZoomOutConfig:
     k_full_max: int | None = None
     n_samples_part: int | None = 1500
     n_samples_full: int | None = 4000
-    full_every: int = 10
+    full_every: int = 0
     backend: str = "auto"
     seed: int = 0
+    n_final_full: int = 2
+    n_extra_final: int = 2
+    sampling: Literal["area", "random"] = "area"
+    rpmr_steps: int | None = -1
 
 
 @dataclass
@@ -334,6 +358,8 @@ def zoomout(
             f"k0 = {cfg.k0} needs at least that many part eigenvectors, got {ex.shape[1]}",
         )
     sizes = schedule(cfg.k0, k_end, cfg.step, r, k, ey.shape[1], cfg.k_full_max)
+    n_grow = len(sizes)
+    sizes = sizes + [sizes[-1]] * max(0, int(cfg.n_extra_final))
     if evals_part is None:
         lam = np.arange(ex.shape[1], dtype=np.float64)
     else:
@@ -346,17 +372,39 @@ def zoomout(
         w = float(np.clip(max(rp_cfg.w, unmatched), 0.0, 0.95))
         rp_cfg = RPMRConfig(**{**rp_cfg.__dict__, "w": w})
 
+    if cfg.sampling not in ("area", "random"):
+        raise InputError(
+            "ZoomOutConfig.sampling", f"expected 'area' or 'random', got {cfg.sampling!r}"
+        )
     rng = np.random.default_rng(cfg.seed)
+
+    def sample(pool: NDArray, mass: NDArray, n: int) -> NDArray:
+        p = None
+        if cfg.sampling == "area":
+            p = mass[pool] / mass[pool].sum()
+        return np.sort(rng.choice(pool, n, replace=False, p=p))
+
     xs = (
-        np.sort(rng.choice(n_x, cfg.n_samples_part, replace=False))
+        sample(np.arange(n_x), mx, cfg.n_samples_part)
         if cfg.n_samples_part is not None and n_x > cfg.n_samples_part
         else None
     )
     ys = (
-        np.sort(rng.choice(targets, cfg.n_samples_full, replace=False))
+        sample(targets, my, cfg.n_samples_full)
         if cfg.n_samples_full is not None and len(targets) > cfg.n_samples_full
         else targets
     )
+    n_final_full = max(1, int(cfg.n_final_full))
+
+    def rpmr_at(i: int) -> bool:
+        if cfg.method != "regularized" or cfg.rpmr_every < 1 or i >= n_grow:
+            return False
+        if cfg.rpmr_steps is not None:
+            if cfg.rpmr_steps >= 0 and i >= cfg.rpmr_steps:
+                return False
+            if cfg.rpmr_steps < 0 and i < n_grow + cfg.rpmr_steps:
+                return False
+        return i % cfg.rpmr_every == cfg.rpmr_every - 1 or cfg.rpmr_every == 1
 
     def recover(
         Ck: NDArray, kp: int, kf: int, rows: NDArray | None, cand: NDArray, use_rpmr: bool
@@ -399,15 +447,22 @@ def zoomout(
         if cancel is not None and cancel():
             raise Cancelled("zoomout cancelled")
         C = fit_C(ex[:, :kp], mx, ey[:, :kf], cur, cur_rows)
-        use_rpmr = cfg.method == "regularized" and (i % cfg.rpmr_every == cfg.rpmr_every - 1)
-        full_res = (i == n_steps - 1) or xs is None or ((i + 1) % cfg.full_every == 0)
+        use_rpmr = rpmr_at(i)
+        full_res = (
+            i >= n_grow - n_final_full
+            or xs is None
+            or (cfg.full_every > 0 and (i + 1) % cfg.full_every == 0)
+        )
         if full_res:
-            cur = recover(C, kp, kf, None, targets, use_rpmr)
-            cur_rows = None
+            new = recover(C, kp, kf, None, targets, use_rpmr)
+            # extra final iterations stop at the fixed point (same map ⇒ same C)
+            converged = i >= n_grow and cur_rows is None and np.array_equal(new, cur)
+            cur, cur_rows = new, None
             full_p2p, full_step = cur, i
         else:
             cur = recover(C, kp, kf, xs, ys, use_rpmr)
             cur_rows = xs
+            converged = False
         history.append((kp, kf))
         if callback is not None:
             callback(
@@ -422,6 +477,8 @@ def zoomout(
                     "elapsed": time.perf_counter() - t0,
                 }
             )
+        if converged:
+            break
     kp, kf = sizes[-1]
     C = fit_C(ex[:, :kp], mx, ey[:, :kf], full_p2p)
     return ZoomOutResult(full_p2p.astype(np.int64), C, history, time.perf_counter() - t0)

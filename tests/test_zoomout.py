@@ -115,7 +115,7 @@ def exact_reference(q, b, k):
     return np.argsort(d, axis=1, kind="stable")[:, :k], d
 
 
-@pytest.mark.parametrize("backend", ["faiss", "blas"])
+@pytest.mark.parametrize("backend", ["faiss", "blas", "blas32", "auto"])
 @pytest.mark.parametrize("k", [1, 5])
 def test_knn_matches_numpy_reference(backend, k):
     rng = np.random.default_rng(0)
@@ -142,10 +142,25 @@ def test_knn_float32_ties():
     flips_faiss = np.mean(nearest_neighbors(q, b, backend="faiss") != ref)
     flips_b32 = np.mean(nearest_neighbors(q, b, backend="blas", dtype=np.float32) != ref)
     flips_b64 = np.mean(nearest_neighbors(q, b, backend="blas", dtype=np.float64) != ref)
+    flips_cert = np.mean(nearest_neighbors(q, b, backend="blas32") != ref)
     assert flips_b64 == 0.0
+    assert flips_cert == 0.0  # float32 screening with the certified float64 re-rank is exact
     assert flips_faiss <= 0.002, flips_faiss
     # The test is meaningful: un-reranked float32 does flip ties here.
     assert flips_b32 > 0.05, flips_b32
+
+
+def test_knn_blas32_exact_ties_and_large_offset():
+    """Exact duplicates resolve to the lowest index; a huge common offset changes nothing."""
+    rng = np.random.default_rng(3)
+    base = rng.standard_normal((400, 30))
+    b = np.r_[base, base]  # every row twice: exact float64 ties
+    q = base + 1e-4 * rng.standard_normal(base.shape)
+    got = nearest_neighbors(q + 1e3, b + 1e3, backend="blas32")
+    np.testing.assert_array_equal(got, np.arange(400))
+    got5, d2 = nearest_neighbors(q, b, k=2, backend="blas32", return_distances=True)
+    np.testing.assert_array_equal(got5, np.c_[np.arange(400), np.arange(400, 800)])
+    np.testing.assert_allclose(d2[:, 0], d2[:, 1], rtol=1e-12)
 
 
 def test_knn_distances_and_errors():
@@ -232,6 +247,45 @@ def test_sampled_steps_match_full_resolution(problem):
     assert abs(err(P, a.p2p) - err(P, b.p2p)) < 0.01
 
 
+def test_extra_final_iterations_and_rpmr_steps(problem):
+    """Extra final iterations repeat the last size (stopping at a fixed point); rpmr_steps
+    restricts RPMR to the first / last growth steps."""
+    P = problem
+    base = dict(k0=6, k_end=12, n_samples_part=200, n_samples_full=400)
+    a = run(P, ZoomOutConfig(method="knn", n_extra_final=3, **base), init_p2p=P["gt"].copy())
+    n_grow = 12 - 6 + 1
+    assert a.history[: n_grow] == schedule(6, 12, 1, P["r"], P["k"], P["ef"].shape[1])
+    assert n_grow < len(a.history) <= n_grow + 3
+    assert all(h == a.history[n_grow - 1] for h in a.history[n_grow:])
+    for steps, expect in ((2, [0, 1]), (-2, [n_grow - 2, n_grow - 1]), (None, list(range(n_grow)))):
+        snaps = []
+        run(
+            P,
+            ZoomOutConfig(method="regularized", rpmr_every=1, rpmr_steps=steps, n_extra_final=1,
+                          **base),
+            init_p2p=P["gt"].copy(),
+            callback=snaps.append,
+        )
+        assert [s["step"] for s in snaps if s["method"] == "rpmr"] == expect
+    with pytest.raises(InputError, match="sampling"):
+        run(P, ZoomOutConfig(method="knn", sampling="fps"), init_p2p=P["gt"].copy())
+
+
+def test_sampling_modes_repair_noisy_map(problem):
+    """Both subsampling modes (area-weighted, uniform) repair a 25 %-corrupted map."""
+    P = problem
+    noisy = P["gt"].copy()
+    noisy[::4] = 0
+    for sampling in ("area", "random"):
+        res = run(
+            P,
+            ZoomOutConfig(method="knn", k0=6, k_end=24, n_samples_part=150, n_samples_full=300,
+                          sampling=sampling),
+            init_p2p=noisy,
+        )
+        assert err(P, res.p2p) < 0.03, (sampling, err(P, res.p2p))
+
+
 def test_target_mask_restricts_targets(problem):
     P = problem
     mask = np.zeros(P["full"].n_vertices, bool)
@@ -250,6 +304,7 @@ def test_callback_and_cancel(problem):
         P,
         ZoomOutConfig(
             method="regularized",
+            rpmr_steps=None,
             k0=6,
             k_end=12,
             full_every=2,
