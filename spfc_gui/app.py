@@ -4,9 +4,10 @@ Examples
 --------
 ::
 
-    spfc-gui full.off part_0.off part_1.off
+    spfc-gui full.off part_0.off part_1.off --gt part_0.map part_1.map
     spfc-gui --demo
     spfc-gui --demo --screenshot window.png --quit     # e.g. under xvfb-run
+    spfc-gui --demo --auto-match --screenshot docs/screenshot.png --quit
 """
 
 from __future__ import annotations
@@ -18,9 +19,11 @@ import sys
 import time
 from pathlib import Path
 
-from spfc_core import MeshError
+from spfc_core import InputError, MeshError
 
 EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
+
+SHOW_MODES = ("eta", "colour", "texture", "tpfpfn", "error")
 
 _SOURCE_DEMO = Path(__file__).resolve().parent.parent / "assets" / "demo"
 
@@ -80,9 +83,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("full", nargs="?", metavar="FULL", help="full shape mesh file")
     parser.add_argument("parts", nargs="*", metavar="PART", help="part mesh files")
-    parser.add_argument("--demo", action="store_true", help="load the bundled demo problem")
+    parser.add_argument("--demo", action="store_true",
+                        help="load the bundled demo problem (with its ground truth)")
+    parser.add_argument("--gt", nargs="+", metavar="GT", default=[],
+                        help="ground truth per part (.map, .baryc_gt; paired by file name)")
+    parser.add_argument("--config", metavar="FILE", type=Path,
+                        help="MatchConfig file (TOML or JSON) for the fields the panel lacks")
+    parser.add_argument("--auto-match", action="store_true",
+                        help="run Match at start; --screenshot and --quit wait for its end")
+    parser.add_argument("--show", choices=SHOW_MODES, default=None,
+                        help="display mode after --auto-match (default: the final frame)")
     parser.add_argument("--screenshot", metavar="PATH", type=Path,
-                        help="save a PNG of the window after the first render")
+                        help="save a PNG of the window after the first render (or the match)")
     parser.add_argument("--quit", action="store_true",
                         help="exit after showing the window (and writing --screenshot)")
     return parser
@@ -93,7 +105,11 @@ def _inputs(args: argparse.Namespace, parser: argparse.ArgumentParser) -> list[P
         if args.full:
             parser.error("--demo cannot be combined with FULL/PART files")
         full, parts = find_demo()
+        if not args.gt:
+            args.gt = [str(g) for g in (p.with_suffix(".map") for p in parts) if g.is_file()]
         return [full, *parts]
+    if args.auto_match and not args.parts:
+        parser.error("--auto-match needs a full shape and at least one part")
     return [Path(p) for p in ([args.full] if args.full else []) + args.parts]
 
 
@@ -158,6 +174,11 @@ def _run(args: argparse.Namespace, paths: list[Path]) -> int:
 
     app = QApplication.instance() or QApplication([sys.argv[0] if sys.argv else "spfc-gui"])
     app.setApplicationName("SPFC")
+    try:
+        config = _config(args)
+    except InputError as exc:
+        print(f"spfc-gui: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     model = ProblemModel()
     error = None
     try:
@@ -169,22 +190,93 @@ def _run(args: argparse.Namespace, paths: list[Path]) -> int:
         shapes, notes, error = [], [], str(exc)
     if shapes:
         model.set_problem(shapes[0], shapes[1:])
-    window = MainWindow(model)
+    window = MainWindow(model, base_config=config)
     window.show()
     _wait_exposed(window)
     window.render_all()
     if notes:
         window.statusBar().showMessage("; ".join(notes), 15000)
+    if shapes and args.gt and not _load_gt(window, args):
+        return EXIT_BAD_INPUT
+    if args.auto_match and shapes:
+        return _auto_match(app, window, args)
     code = _screenshot(window, args.screenshot) if args.screenshot else EXIT_OK
     if args.quit:
-        window.close()
-        window.deleteLater()
-        app.processEvents()
+        _close(app, window)
         return code
     if error:
         QTimer.singleShot(0, lambda: window.show_error("Cannot load mesh", error))
     app.exec()
     return code
+
+
+def _config(args: argparse.Namespace):
+    from spfc_core.config import MatchConfig
+
+    return MatchConfig.from_file(args.config) if args.config else None
+
+
+def _load_gt(window, args: argparse.Namespace) -> bool:
+    """Load ``--gt``; in ``--quit`` mode a failure is printed instead of shown."""
+    if not args.quit:
+        window.load_ground_truth(args.gt)
+        return True
+    messages = []
+    window.show_error = lambda title, msg: messages.append(msg)
+    ok = window.load_ground_truth(args.gt)
+    del window.show_error
+    if not ok:
+        print(f"spfc-gui: {messages[0] if messages else 'cannot load ground truth'}",
+              file=sys.stderr)
+    return ok
+
+
+def _auto_match(app, window, args: argparse.Namespace) -> int:
+    """Run Match, wait for its end, then screenshot (and quit); exit code 1 if it failed."""
+    state = {"code": EXIT_OK}
+    if args.quit:  # no one is there to close a dialog: print instead
+        window.show_error = lambda title, msg: print(f"spfc-gui: {title}: {msg}",
+                                                     file=sys.stderr)
+
+    def ended(outcome: str) -> None:
+        if outcome != "finished":
+            state["code"] = EXIT_FAILURE
+        else:
+            _apply_show(window, args.show)
+            if args.screenshot:
+                state["code"] = _screenshot(window, args.screenshot)
+        if args.quit:
+            app.quit()
+
+    window.run_ended.connect(ended)
+    if not window.start_match():
+        return EXIT_FAILURE
+    app.exec()
+    if args.quit:
+        _close(app, window)
+    return state["code"]
+
+
+def _apply_show(window, mode: str | None) -> None:
+    """Put the window in a display mode of :data:`SHOW_MODES` (for screenshots)."""
+    if mode is None:
+        return
+    if mode in ("colour", "texture"):
+        window.set_overlay("timeline")
+        window.set_transfer(mode)
+        window.show_frame(len(window.history) - 1)
+    elif mode == "eta":
+        window.set_overlay("timeline")
+        window.show_frame(window.history.last_eta_index())
+    else:
+        window.set_overlay(mode)
+    window.render_all()
+
+
+def _close(app, window) -> None:
+    window.close()
+    window.deleteLater()
+    app.processEvents()
 
 
 def _screenshot(window, path: Path) -> int:

@@ -12,9 +12,12 @@ import warnings
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
+import numpy as np
 from PySide6.QtCore import QObject, Signal
 
 from spfc_core import MeshWarning, Shape, load_mesh
+from spfc_core.datasets import GroundTruth
+from spfc_core.pipeline import MatchResult
 
 
 def load_shapes(paths: Iterable[str | Path]) -> tuple[list[Shape], list[str]]:
@@ -57,16 +60,27 @@ class ProblemModel(QObject):
         The new list of part shapes (a copy).
     changed()
         Emitted after either of the above.
+    gts_changed()
+        Ground truth of a part was set.
+    result_changed(object)
+        A new :class:`~spfc_core.pipeline.MatchResult`, or ``None`` when cleared.
     """
 
     full_changed = Signal(object)
     parts_changed = Signal(list)
     changed = Signal()
+    gts_changed = Signal()
+    result_changed = Signal(object)
 
     def __init__(self, parent: QObject | None = None) -> None:
         super().__init__(parent)
         self._full: Shape | None = None
         self._parts: list[Shape] = []
+        self._gts: list[GroundTruth | None] = []
+        self.result: MatchResult | None = None
+        self.evaluation: list = []
+        self.thresholds: np.ndarray | None = None
+        self.report: dict | None = None
 
     @property
     def full(self) -> Shape | None:
@@ -92,6 +106,8 @@ class ProblemModel(QObject):
         if shape is not None and not isinstance(shape, Shape):
             raise TypeError(f"expected a Shape, got {type(shape).__name__}")
         self._full = shape
+        self._gts = [None] * len(self._parts)
+        self.clear_result()
         self.full_changed.emit(shape)
         self.changed.emit()
 
@@ -101,7 +117,10 @@ class ProblemModel(QObject):
         for s in shapes:
             if not isinstance(s, Shape):
                 raise TypeError(f"expected Shape parts, got {type(s).__name__}")
+        old = dict(zip(map(id, self._parts), self._gts, strict=True))
         self._parts = shapes
+        self._gts = [old.get(id(s)) for s in shapes]  # kept for parts that stay
+        self.clear_result()
         self.parts_changed.emit(list(shapes))
         self.changed.emit()
 
@@ -113,6 +132,45 @@ class ProblemModel(QObject):
         """Replace the full shape and the parts together."""
         self.set_full(full)
         self.set_parts(parts)
+
+    # ---- ground truth and results --------------------------------------------------------
+
+    @property
+    def gts(self) -> tuple[GroundTruth | None, ...]:
+        """Ground truth of each part (``None`` where not loaded)."""
+        return tuple(self._gts)
+
+    @property
+    def has_ground_truth(self) -> bool:
+        """True when at least one part has ground truth."""
+        return any(g is not None for g in self._gts)
+
+    def set_ground_truth(self, index: int, gt: GroundTruth | None) -> None:
+        """Set the ground truth of part ``index`` (checked by the loader beforehand)."""
+        self._gts[index] = gt
+        self.gts_changed.emit()
+
+    def set_result(self, result: MatchResult | None, evaluation: Sequence = (),
+                   thresholds: np.ndarray | None = None, report: dict | None = None) -> None:
+        """Store a run's result and its evaluation (``None`` entries for parts without GT).
+
+        ``report`` is :func:`spfc_core.export.evaluate_result`, reused by the export.
+        """
+        self.result = result
+        self.evaluation = list(evaluation) or [None] * len(self._parts)
+        self.thresholds = thresholds
+        self.report = report
+        self.result_changed.emit(result)
+
+    def clear_result(self) -> None:
+        """Forget the result (the problem changed)."""
+        if self.result is not None:
+            self.set_result(None)
+
+    @property
+    def is_complete(self) -> bool:
+        """A full shape and at least one part are loaded."""
+        return self._full is not None and bool(self._parts)
 
     def clear(self) -> None:
         """Remove everything."""

@@ -9,21 +9,24 @@ up with the solver's vertex indices. All methods must run in the GUI thread.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from html import escape
 
 import numpy as np
 import pyvista as pv
-from PySide6.QtCore import Qt
+from PySide6.QtCore import Qt, QTimer
 from PySide6.QtWidgets import QFrame, QGridLayout, QLabel, QVBoxLayout, QWidget
 from pyvistaqt import QtInteractor
 
 from spfc_core import Shape
 
-from . import palette
+from . import coloring, palette
 
 MESH_ACTOR = "shape"
 """Actor name of the shape's surface in its plotter."""
+
+MARKER_ACTOR = "marker"
+"""Actor name of the picked-vertex marker."""
 
 
 def shape_to_polydata(shape: Shape) -> pv.PolyData:
@@ -51,6 +54,10 @@ def shape_to_polydata(shape: Shape) -> pv.PolyData:
 class ShapeView(QFrame):
     """A titled 3D view of one shape.
 
+    The surface is drawn from per-vertex RGB colours (``mesh["rgb"]``, ``uint8``) or, in
+    texture mode, from texture coordinates and an image. Frames update the arrays in place and
+    render; the actor is rebuilt only when the mode changes.
+
     Parameters
     ----------
     placeholder : str
@@ -64,10 +71,18 @@ class ShapeView(QFrame):
         self.shape: Shape | None = None
         self.mesh: pv.PolyData | None = None
         self.color = palette.FULL_COLOR
+        self.mode = "rgb"
+        self.marked_vertex: int | None = None
+        self._texture: pv.Texture | None = None
         self._placeholder = placeholder
+        self._details = ""
+        self._pick_callback: Callable[[ShapeView, int], None] | None = None
         self.title = QLabel(self)
         self.title.setTextFormat(Qt.TextFormat.RichText)
-        self.plotter = QtInteractor(self, auto_update=False)
+        # MSAA costs about 4x per frame on software GL; one headlight instead of the light kit
+        self.plotter = QtInteractor(self, auto_update=False, multi_samples=0,
+                                    lighting="none")
+        self.plotter.add_light(pv.Light(light_type="headlight", intensity=1.0))
         self.plotter.set_background(palette.BACKGROUND)
         layout = QVBoxLayout(self)
         layout.setContentsMargins(2, 2, 2, 2)
@@ -82,17 +97,70 @@ class ShapeView(QFrame):
         """Show ``shape`` in ``color`` (``#rrggbb``), replacing what was shown."""
         self.shape, self.color = shape, color
         self.mesh = shape_to_polydata(shape)
+        self.mesh.point_data["rgb"] = coloring.solid(shape.n_vertices, color)
+        self.marked_vertex = None
         self.plotter.clear_actors()
-        self.plotter.add_mesh(
-            self.mesh, color=color, name=MESH_ACTOR, interpolation="gouraud",
-            smooth_shading=False, reset_camera=False,
-        )
-        self._set_title(shape.name, f"{shape.n_vertices:,} vertices, {shape.n_faces:,} faces")
+        self._add_surface("rgb")
+        self._details = f"{shape.n_vertices:,} vertices, {shape.n_faces:,} faces"
+        self._set_title(shape.name, self._details)
         self.reset_view()
+
+    def _add_surface(self, mode: str) -> None:
+        kwargs = dict(name=MESH_ACTOR, interpolation="gouraud", smooth_shading=False,
+                      reset_camera=False, pickable=True, ambient=0.2, diffuse=0.85)
+        if mode == "texture":
+            self.plotter.add_mesh(self.mesh, texture=self._texture, color="white", **kwargs)
+        else:
+            self.plotter.add_mesh(self.mesh, scalars="rgb", rgb=True, **kwargs)
+        self.mode = mode
+
+    def show_colors(self, rgb: np.ndarray, render: bool = True) -> None:
+        """Colour the vertices: ``rgb`` is ``(n, 3)`` uint8, in the shape's vertex order."""
+        if self.mesh is None:
+            return
+        if self.mode != "rgb":
+            self._add_surface("rgb")
+        self.mesh.point_data["rgb"][:] = rgb
+        if render:
+            self.render()
+
+    def show_plain(self, render: bool = True) -> None:
+        """Back to the view's own colour."""
+        if self.mesh is not None:
+            self.show_colors(coloring.solid(self.mesh.n_points, self.color), render)
+
+    def show_texture(self, uv: np.ndarray, texture: pv.Texture, render: bool = True) -> None:
+        """Texture the surface: ``uv`` is ``(n, 2)`` in [0, 1], ``texture`` a ``pv.Texture``."""
+        if self.mesh is None:
+            return
+        self.mesh.active_texture_coordinates = np.asarray(uv, dtype=np.float32)
+        if self.mode != "texture" or texture is not self._texture:
+            self._texture = texture
+            self._add_surface("texture")
+        if render:
+            self.render()
+
+    def set_details(self, details: str) -> None:
+        """Replace the small text after the shape's name in the title."""
+        if self.shape is not None:
+            self._set_title(self.shape.name, details or self._details)
+
+    def mark_vertex(self, vertex: int | None, color: str = "#ffffff", render: bool = True) -> None:
+        """Draw a marker sphere on ``vertex`` (``None`` removes it)."""
+        self.plotter.remove_actor(MARKER_ACTOR, render=False)
+        self.marked_vertex = vertex
+        if vertex is not None and self.mesh is not None:
+            point = pv.PolyData(self.mesh.points[[vertex]])
+            self.plotter.add_mesh(point, color=color, point_size=16, name=MARKER_ACTOR,
+                                  render_points_as_spheres=True, pickable=False,
+                                  reset_camera=False)
+        if render:
+            self.render()
 
     def clear_shape(self) -> None:
         """Remove the shape and show the placeholder text."""
         self.shape = self.mesh = None
+        self.marked_vertex = None
         self.plotter.clear_actors()
         self._show_placeholder()
         self.render()
@@ -110,7 +178,36 @@ class ShapeView(QFrame):
         swatch = f'<span style="color:{self.color}; font-size:14pt">&#9632;</span>'
         self.title.setText(f"{swatch} <b>{escape(name)}</b> &nbsp;<small>{escape(details)}</small>")
 
+    # ---- picking -------------------------------------------------------------------------
+
+    def enable_vertex_picking(self, callback: Callable[[ShapeView, int], None]) -> None:
+        """Right-click on the surface calls ``callback(view, vertex)`` (visible vertex)."""
+        self._pick_callback = callback
+        self.plotter.enable_surface_point_picking(
+            callback=self._on_surface_point, show_message=False, show_point=False,
+            left_clicking=False, clear_on_no_selection=False,
+        )
+
+    def _on_surface_point(self, point) -> None:
+        if self.mesh is None or self._pick_callback is None or point is None:
+            return
+        self.pick_point(np.asarray(point, dtype=np.float64))
+
+    def pick_point(self, point: np.ndarray) -> int | None:
+        """Pick the vertex nearest to a 3D ``point`` (as a click would) and report it."""
+        if self.mesh is None:
+            return None
+        vertex = int(self.mesh.find_closest_point(point))
+        if self._pick_callback is not None:
+            self._pick_callback(self, vertex)
+        return vertex
+
     # ---- camera and rendering ------------------------------------------------------------
+
+    @property
+    def camera(self) -> pv.Camera:
+        """The view's camera."""
+        return self.plotter.renderer.camera
 
     def reset_view(self) -> None:
         """Isometric camera fitted to the shape; renders."""
@@ -121,6 +218,11 @@ class ShapeView(QFrame):
     def render(self) -> None:
         """Render now (GUI thread only)."""
         self.plotter.render()
+
+    def screenshot(self) -> np.ndarray:
+        """``(h, w, 3)`` uint8 image of this view (renders first)."""
+        self.render()
+        return self.plotter.screenshot(return_img=True)
 
     def close_plotter(self) -> None:
         """Release the VTK render window; the view must not be used afterwards."""
@@ -143,6 +245,7 @@ class PartsGrid(QWidget):
     def __init__(self, parent: QWidget | None = None) -> None:
         super().__init__(parent)
         self.views: list[ShapeView] = []
+        self.pick_callback: Callable[[ShapeView, int], None] | None = None
         self._grid = QGridLayout(self)
         self._grid.setContentsMargins(0, 0, 0, 0)
         self._grid.setSpacing(4)
@@ -158,7 +261,10 @@ class PartsGrid(QWidget):
             view.close_plotter()
             view.deleteLater()
         while len(self.views) < len(shapes):
-            self.views.append(ShapeView(parent=self))
+            view = ShapeView(parent=self)
+            if self.pick_callback is not None:
+                view.enable_vertex_picking(self.pick_callback)
+            self.views.append(view)
         self._relayout()
         for i, (view, shape) in enumerate(zip(self.views, shapes, strict=True)):
             view.set_shape(shape, palette.part_color(i))
@@ -182,3 +288,82 @@ class PartsGrid(QWidget):
         """Close every part plotter."""
         for view in self.views:
             view.close_plotter()
+
+
+class CameraLink:
+    """Keep the viewing direction of several views in step.
+
+    Each view keeps its own focal point and distance (the parts are not where the full shape
+    is); a rotation in any view turns the others the same way. VTK does not redraw the other
+    views by itself, so they are rendered from a zero-delay timer (coalesced).
+    """
+
+    def __init__(self) -> None:
+        self.enabled = True
+        self._views: list[ShapeView] = []
+        self._observers: list[tuple[pv.Camera, int]] = []
+        self._syncing = False
+        self._pending: set[int] = set()
+        self._orientation: np.ndarray | None = None
+
+    def set_views(self, views: Sequence[ShapeView]) -> None:
+        """Observe these views' cameras (replaces the previous set)."""
+        self.clear()
+        self._views = list(views)
+        for i, view in enumerate(self._views):
+            cam = view.camera
+            tag = cam.AddObserver("ModifiedEvent", lambda *_a, i=i: self._on_modified(i))
+            self._observers.append((cam, tag))
+
+    def clear(self) -> None:
+        """Stop observing."""
+        self._orientation = None
+        for cam, tag in self._observers:
+            cam.RemoveObserver(tag)
+        self._observers.clear()
+        self._views = []
+
+    def _on_modified(self, source: int) -> None:
+        if self._syncing or not self.enabled:
+            return
+        # every render resets the clipping range (a ModifiedEvent): sync only real rotations,
+        # or the views would keep re-rendering each other
+        if self._orientation is not None and np.allclose(
+                _orientation(self._views[source].camera), self._orientation, atol=1e-9):
+            return
+        self.sync_from(source)
+
+    def sync_from(self, source: int, render: bool = False) -> None:
+        """Give every other view the viewing direction of view ``source``."""
+        src = self._views[source].camera
+        self._orientation = _orientation(src)
+        d = self._orientation[:3]
+        self._syncing = True
+        try:
+            for i, view in enumerate(self._views):
+                if i == source:
+                    continue
+                cam = view.camera
+                dist = np.linalg.norm(np.subtract(cam.position, cam.focal_point))
+                cam.position = tuple(np.asarray(cam.focal_point) + d * dist)
+                cam.up = src.up
+                self._pending.add(i)
+        finally:
+            self._syncing = False
+        if render:
+            self._render_pending()
+        elif self._pending:
+            QTimer.singleShot(0, self._render_pending)
+
+    def _render_pending(self) -> None:
+        pending, self._pending = self._pending, set()
+        for i in pending:
+            if i < len(self._views):
+                self._views[i].render()
+
+
+def _orientation(cam: pv.Camera) -> np.ndarray:
+    """Unit viewing direction (focal point → position) and view-up, ``(6,)``."""
+    d = np.subtract(cam.position, cam.focal_point)
+    d = d / max(float(np.linalg.norm(d)), 1e-12)
+    return np.r_[d, np.asarray(cam.up, dtype=np.float64)]

@@ -21,6 +21,7 @@ from spfc_gui import palette
 from spfc_gui.app import build_parser, find_demo, main
 from spfc_gui.main_window import MainWindow
 from spfc_gui.model import ProblemModel, load_shapes
+from spfc_gui.params import SETTINGS_ENV
 
 from .meshgen import icosphere, write_off
 
@@ -31,6 +32,12 @@ MIN_VARIANCE = 50.0  # pixel variance (0..255 scale) of a window that shows shad
 
 
 # ---- fixtures ------------------------------------------------------------------------------
+
+
+@pytest.fixture(autouse=True)
+def _private_settings(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Parameters and recent files go to a temporary INI file, not the user's settings."""
+    monkeypatch.setenv(SETTINGS_ENV, str(tmp_path / "settings.ini"))
 
 
 @pytest.fixture

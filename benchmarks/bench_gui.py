@@ -1,0 +1,171 @@
+"""GUI frame time and history memory (and, with ``--match``, GUI-thread blocking during a run).
+
+Usage (needs a display; on a headless machine wrap it)::
+
+    xvfb-run -a -s "-screen 0 1600x1200x24" python benchmarks/bench_gui.py [--frames 300]
+    xvfb-run -a -s "-screen 0 1600x1200x24" python benchmarks/bench_gui.py --match
+
+Default: a 10,242-vertex icosphere (full) and 3 caps of it (parts), a history of ``--frames``
+η frames (3 parts × n_full, float16) plus 20 ZoomOut map frames, then the time of one
+animation frame in each mode (η; colour transfer; texture transfer), as shown by the app's
+:class:`~spfc_gui.display.Display` with rendering included (median over ``--repeat`` frames).
+
+``--match`` runs the real pipeline on the bundled demo (``fast_test_config``) in the app's
+worker thread and reports the longest gap of a 5 ms GUI-thread heartbeat timer: the longest
+time the GUI thread was blocked.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+os.environ.pop("PYVISTA_OFF_SCREEN", None)
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+
+def _problem(subdivisions: int):
+    import trimesh
+
+    from spfc_core import Shape
+
+    m = trimesh.creation.icosphere(subdivisions=subdivisions)
+    full = Shape.from_arrays(m.vertices, m.faces, name="sphere")
+    z = full.vertices[:, 2]
+    parts = [full.submesh(mask, name=f"cap_{i}")[0]
+             for i, mask in enumerate([z > 0.5, z < -0.5, np.abs(full.vertices[:, 0]) > 0.8])]
+    return full, parts
+
+
+def _window(full, parts, settings_path: str):
+    from PySide6.QtCore import QSettings
+    from PySide6.QtWidgets import QApplication
+
+    from spfc_gui.main_window import MainWindow
+    from spfc_gui.model import ProblemModel
+
+    app = QApplication.instance() or QApplication([])
+    model = ProblemModel()
+    model.set_problem(full, parts)
+    window = MainWindow(model, settings=QSettings(settings_path, QSettings.Format.IniFormat))
+    window.show()
+    for _ in range(50):
+        app.processEvents()
+        time.sleep(0.01)
+    window.render_all()
+    return app, window
+
+
+def _fill_history(window, full, parts, n_frames: int) -> None:
+    rng = np.random.default_rng(0)
+    m, n = len(parts), full.n_vertices
+    base = rng.random((m + 1, n)).astype(np.float32)
+    for t in range(n_frames):
+        w = np.roll(base, t, axis=1)
+        window.history.add_eta("z-step", f"frame {t}", w / w.sum(axis=0))
+    for s in range(20):
+        maps = [rng.integers(0, n, p.n_vertices) for p in parts]
+        window.history.add_map("zoomout", f"step {s}", maps)
+
+
+def _time_frames(app, window, indices, repeat: int) -> str:
+    """Median ms of one frame: colours + VTK render, and with Qt's repaint (processEvents)."""
+    render, total = [], []
+    for i in range(repeat):
+        idx = indices[i % len(indices)]
+        t0 = time.perf_counter()
+        window.display.show_frame(window.history, idx)
+        t1 = time.perf_counter()
+        app.processEvents()
+        t2 = time.perf_counter()
+        render.append(t1 - t0)
+        total.append(t2 - t0)
+    return (f"{np.median(render) * 1e3:6.1f} ms  (with Qt repaint: "
+            f"{np.median(total) * 1e3:6.1f} ms)")
+
+
+def bench_frames(args) -> None:
+    full, parts = _problem(args.subdivisions)
+    app, window = _window(full, parts, args.settings)
+    _fill_history(window, full, parts, args.frames)
+    h = window.history
+    eta_idx = [i for i in range(len(h)) if not h[i].is_map]
+    map_idx = [i for i in range(len(h)) if h[i].is_map]
+    eta_bytes = sum(h[i].nbytes for i in eta_idx)
+    print(f"full {full.n_vertices} vertices, parts {[p.n_vertices for p in parts]}, "
+          f"view {window.full_view.plotter.width()}x{window.full_view.plotter.height()} px")
+    print(f"history: {len(h)} frames ({len(eta_idx)} eta, {len(map_idx)} map), "
+          f"{h.nbytes / 2**20:.1f} MiB total, eta frames {eta_bytes / 2**20:.1f} MiB "
+          f"({eta_bytes / len(eta_idx) / 1024:.0f} KiB/frame, float16), "
+          f"max_frames={h.max_frames}")
+    print(f"eta frame (full view only):       {_time_frames(app, window, eta_idx, args.repeat)}")
+    window.display.transfer = "colour"
+    print(f"colour transfer frame (4 views):  {_time_frames(app, window, map_idx, args.repeat)}")
+    window.display.transfer = "texture"
+    print(f"texture transfer frame (4 views): {_time_frames(app, window, map_idx, args.repeat)}")
+    window.close()
+
+
+def bench_match(args) -> None:
+    from PySide6.QtCore import QTimer
+
+    from spfc_core.datasets import load_ground_truth
+    from spfc_core.demo import demo_paths
+    from spfc_core.pipeline import fast_test_config
+    from spfc_gui.model import load_shapes
+
+    full_p, part_ps, gt_ps = demo_paths()
+    shapes, _ = load_shapes([full_p, *part_ps])
+    app, window = _window(shapes[0], shapes[1:], args.settings)
+    window.params._base = fast_test_config()
+    window.params.reset_defaults()
+    for i, (gt_p, part) in enumerate(zip(gt_ps, shapes[1:], strict=True)):
+        window.model.set_ground_truth(i, load_ground_truth(gt_p, shapes[0], part))
+    gaps, last = [], [time.perf_counter()]
+
+    def beat() -> None:
+        now = time.perf_counter()
+        gaps.append(now - last[0])
+        last[0] = now
+
+    timer = QTimer()
+    timer.setInterval(5)
+    timer.timeout.connect(beat)
+    ended = []
+    window.run_ended.connect(ended.append)
+    t0 = time.perf_counter()
+    window.start_match()
+    timer.start()
+    while not ended:
+        app.processEvents()
+        time.sleep(0.001)
+    timer.stop()
+    g = np.array(gaps[1:]) * 1e3
+    print(f"match on the demo ({ended[0]}) in {time.perf_counter() - t0:.1f} s, "
+          f"{len(window.history)} frames recorded")
+    print(f"GUI heartbeat gaps: median {np.median(g):.1f} ms, p99 {np.percentile(g, 99):.1f} ms, "
+          f"max {g.max():.1f} ms, {int((g > 100).sum())} gaps > 100 ms")
+    window.close()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=300)
+    parser.add_argument("--subdivisions", type=int, default=5, help="icosphere level (5: 10k)")
+    parser.add_argument("--repeat", type=int, default=40)
+    parser.add_argument("--match", action="store_true")
+    parser.add_argument("--settings", default="/tmp/spfc_bench_gui_settings.ini")
+    args = parser.parse_args()
+    if args.match:
+        bench_match(args)
+    else:
+        bench_frames(args)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,113 @@
+"""File helpers of the GUI: atomic writes, recent problems, ground-truth pairing (no VTK)."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from PySide6.QtCore import QSettings
+
+MESH_SUFFIXES = (".off", ".ply", ".obj", ".stl")
+GT_SUFFIXES = (".map", ".baryc_gt", ".baryc_gt_sym")
+MAX_RECENT = 8
+
+
+def _suffix(path: str | Path) -> str:
+    name = Path(path).name.lower()
+    if name.endswith(".gz"):
+        name = name[:-3]
+    return Path(name).suffix
+
+
+def stem(path: str | Path) -> str:
+    """File name without ``.gz`` and the format suffix (``part_1.map.gz`` → ``part_1``)."""
+    name = Path(path).name
+    if name.lower().endswith(".gz"):
+        name = name[:-3]
+    return Path(name).stem
+
+
+def is_mesh(path: str | Path) -> bool:
+    return _suffix(path) in MESH_SUFFIXES
+
+
+def is_ground_truth(path: str | Path) -> bool:
+    return _suffix(path) in GT_SUFFIXES
+
+
+def pair_ground_truth(gt_paths: Sequence[str | Path], part_sources: Sequence[str]) -> list[int]:
+    """Part index of each ground-truth file: same stem as the part's file, else file order.
+
+    Raises
+    ------
+    ValueError
+        When a file matches no part by name and the counts differ.
+    """
+    part_stems = [stem(s) for s in part_sources]
+    out = []
+    for i, p in enumerate(gt_paths):
+        s = stem(p)
+        if s in part_stems:
+            out.append(part_stems.index(s))
+        elif len(gt_paths) == len(part_sources):
+            out.append(i)
+        else:
+            raise ValueError(f"{p}: no part is named {s!r}; name ground-truth files after their "
+                             "parts (part_1.off ↔ part_1.map) or give one file per part")
+    return out
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def atomic_write(path: str | Path, write: Callable[[Path], None]) -> Path:
+    """Write through a temporary file in the same folder, then rename over ``path``.
+
+    ``write(tmp_path)`` produces the file; if it raises, ``path`` is untouched.
+    """
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    try:
+        write(Path(tmp))
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual permissions
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+# ---- recent problems -------------------------------------------------------------------------
+
+
+def recent_problems(settings: QSettings) -> list[dict]:
+    """Recent problems, newest first: dicts with ``full``, ``parts``, ``gts`` (paths)."""
+    raw = settings.value("recent/problems", "[]")
+    try:
+        items = json.loads(raw) if isinstance(raw, str) else []
+    except json.JSONDecodeError:
+        return []
+    return [i for i in items if isinstance(i, dict) and isinstance(i.get("full"), str)]
+
+
+def add_recent(settings: QSettings, full: str, parts: Sequence[str],
+               gts: Sequence[str | None] = ()) -> None:
+    """Put a problem at the top of the recent list (deduplicated, at most :data:`MAX_RECENT`)."""
+    entry = {"full": str(full), "parts": [str(p) for p in parts],
+             "gts": [None if g is None else str(g) for g in gts]}
+    items = [i for i in recent_problems(settings)
+             if (i.get("full"), i.get("parts")) != (entry["full"], entry["parts"])]
+    settings.setValue("recent/problems", json.dumps([entry, *items][:MAX_RECENT]))
+
+
+def recent_label(entry: dict) -> str:
+    """Menu text of a recent problem."""
+    n = len(entry.get("parts", []))
+    return f"{Path(entry['full']).name} + {n} part{'s' if n != 1 else ''}  ({entry['full']})"

@@ -1,0 +1,528 @@
+"""GUI tests of a real match on the bundled demo: animation, replay, inspection, export, picking.
+
+One real run (``spfc_core.pipeline.fast_test_config``) is shared by the module; the
+cancellation and closing tests start their own runs and stop them early. Tests marked ``gui``
+need real rendering (Xvfb); conftest skips them without a display.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PySide6.QtCore import QMimeData, QPoint, QPointF, QSettings, Qt, QUrl
+from PySide6.QtGui import QDropEvent, QImage
+from PySide6.QtWidgets import QApplication, QMessageBox
+
+from spfc_core.datasets import read_map
+from spfc_core.pipeline import fast_test_config
+from spfc_gui import coloring
+from spfc_gui.app import find_demo
+from spfc_gui.history import History
+from spfc_gui.main_window import MainWindow
+from spfc_gui.params import PARAMS, SETTINGS_ENV, ParametersPanel, get_field
+
+from .meshgen import icosphere, write_off
+from .test_gui_basic import PNG_MAGIC, _assert_not_blank, _to_array, _view_pixels
+
+pytestmark = pytest.mark.timeout(600)
+
+RUN_TIMEOUT_S = 400
+
+
+# ---- helpers -------------------------------------------------------------------------------
+
+
+def _wait(predicate, timeout_s: float, what: str) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+        QApplication.processEvents()
+        time.sleep(0.005)
+
+
+def _make_window(settings_path: Path, config=None) -> MainWindow:
+    settings = QSettings(str(settings_path), QSettings.Format.IniFormat)
+    window = MainWindow(settings=settings, base_config=config or fast_test_config())
+    window.show()
+    _wait(lambda: window.windowHandle() is not None and window.windowHandle().isExposed(), 10,
+          "the window")
+    return window
+
+
+class Recorder:
+    """Collects run_ended outcomes and live samples of the full view's colours."""
+
+    def __init__(self, window: MainWindow) -> None:
+        self.window = window
+        self.outcomes: list[str] = []
+        self.samples: list[np.ndarray] = []
+        self.snapshots = 0
+        window.run_ended.connect(self.outcomes.append)
+
+    def sample(self) -> None:
+        mesh = self.window.full_view.mesh
+        if mesh is not None and self.window.full_view.mode == "rgb":
+            rgb = np.array(mesh.point_data["rgb"])
+            if not self.samples or not np.array_equal(rgb, self.samples[-1]):
+                self.samples.append(rgb)
+
+
+def _run_to_end(window: MainWindow, rec: Recorder) -> None:
+    assert window.start_match()
+    assert window.is_running and not window.match_button.isEnabled()
+    rec.snapshots = 0
+    window.worker.snapshot.connect(lambda _s: setattr(rec, "snapshots", rec.snapshots + 1))
+    deadline = time.monotonic() + RUN_TIMEOUT_S
+    while not rec.outcomes:
+        assert time.monotonic() < deadline, "match did not end"
+        QApplication.processEvents()
+        rec.sample()
+        time.sleep(0.01)
+
+
+@pytest.fixture(scope="module")
+def demo_run(qapp, tmp_path_factory):
+    """The demo window after one finished real match (shared by the module's tests)."""
+    try:
+        find_demo()
+    except FileNotFoundError as exc:
+        pytest.skip(f"demo assets missing: {exc}")
+    tmp = tmp_path_factory.mktemp("gui_run")
+    window = _make_window(tmp / "settings.ini")
+    errors: list[tuple[str, str]] = []
+    window.show_error = lambda title, msg: errors.append((title, msg))
+    assert window.open_demo()
+    assert window.model.has_ground_truth
+    rec = Recorder(window)
+    t0 = time.monotonic()
+    _run_to_end(window, rec)
+    rec.elapsed = time.monotonic() - t0
+    assert rec.outcomes == ["finished"], errors
+    assert not errors
+    del window.show_error
+    yield window, rec
+    window.close()
+
+
+@pytest.fixture
+def errors(monkeypatch: pytest.MonkeyPatch) -> list[tuple[str, str]]:
+    calls: list[tuple[str, str]] = []
+
+    def fake_critical(parent, title, text, *args, **kwargs):
+        calls.append((title, text))
+        return QMessageBox.StandardButton.Ok
+
+    monkeypatch.setattr(QMessageBox, "critical", staticmethod(fake_critical))
+    return calls
+
+
+@pytest.fixture(autouse=True)
+def _private_settings(tmp_path, monkeypatch):
+    monkeypatch.setenv(SETTINGS_ENV, str(tmp_path / "settings.ini"))
+
+
+# ---- the shared run ------------------------------------------------------------------------
+
+
+def test_live_eta_changes_during_the_run(demo_run) -> None:
+    window, rec = demo_run
+    assert rec.snapshots > 5
+    assert len(rec.samples) >= 2, "the full view's η colours never changed during the run"
+    assert window.progress.value() == 1000 and not window.is_running
+    assert window.match_button.isEnabled() and window.timeline.slider.isEnabled()
+
+
+def test_slider_replays_every_recorded_iteration(demo_run) -> None:
+    window, _ = demo_run
+    h = window.history
+    eta_frames = [i for i in range(len(h)) if not h[i].is_map]
+    map_frames = [i for i in range(len(h)) if h[i].is_map]
+    assert len(eta_frames) >= 2 and len(map_frames) >= 2
+    assert not np.array_equal(h[eta_frames[0]].eta, h[eta_frames[-1]].eta)
+    window.set_transfer("colour")
+    palette = coloring.part_palette(window.model.n_parts)
+    shown = []
+    for i in eta_frames[:: max(1, len(eta_frames) // 5)] + [eta_frames[-1]]:
+        window.timeline.set_index(i)
+        rgb = np.array(window.full_view.mesh.point_data["rgb"])
+        np.testing.assert_array_equal(rgb, coloring.eta_colors(h[i].eta, palette))
+        shown.append(rgb)
+    assert any(not np.array_equal(shown[0], s) for s in shown[1:])
+    rgb_full = coloring.smooth_rgb_field(window.model.full.vertices)
+    for i in (map_frames[0], map_frames[-1]):
+        window.timeline.set_index(i)
+        for view, p2p in zip(window.parts_grid.views, h[i].p2p, strict=True):
+            want = coloring.pull_back(rgb_full, p2p, coloring.rgb_u8(coloring.UNMATCHED_COLOR))
+            np.testing.assert_array_equal(np.array(view.mesh.point_data["rgb"]), want)
+    assert window.timeline.label.text().startswith(f"{map_frames[-1] + 1} / {len(h)}")
+
+
+def test_texture_toggle_carries_uvs_to_the_parts(demo_run) -> None:
+    window, _ = demo_run
+    h = window.history
+    last = len(h) - 1
+    window.set_transfer("texture")
+    window.timeline.set_index(last)
+    uv = window.display.uv_full
+    demo_uv = np.load(Path(window.model.full.source).with_name("full_uv.npy"))
+    np.testing.assert_allclose(uv, demo_uv)  # the demo's own UVs
+    assert window.full_view.mode == "texture"
+    for view, p2p in zip(window.parts_grid.views, h[last].p2p, strict=True):
+        assert view.mode == "texture"
+        np.testing.assert_allclose(np.array(view.mesh.active_texture_coordinates), uv[p2p])
+    window.set_transfer("colour")
+    assert window.full_view.mode == "rgb"
+
+
+def test_play_button_replays_to_the_end(demo_run) -> None:
+    window, _ = demo_run
+    window.timeline.set_index(len(window.history) - 1)
+    window.timeline.play()  # from the end: restarts at 0
+    assert window.timeline.playing and window.timeline.index == 0
+    seen = set()
+    _wait(lambda: seen.add(window.timeline.index) or not window.timeline.playing, 120,
+          "the replay to finish")
+    assert window.timeline.index == len(window.history) - 1
+    assert len(seen) > len(window.history) // 2
+
+
+def test_iou_table_and_error_curve(demo_run) -> None:
+    window, _ = demo_run
+    table, report = window.iou_table, window.model.report
+    n = window.model.n_parts
+    assert table.rowCount() == n + 1
+    for r in range(n):
+        assert table.cell_text(r, 0) == window.model.parts[r].name
+        iou = float(table.cell_text(r, 1))
+        assert 0.0 <= iou <= 1.0
+        assert iou == pytest.approx(report["parts"][r]["iou"], abs=1e-3)
+        assert float(table.cell_text(r, 2)) == pytest.approx(
+            report["parts"][r]["mean_geodesic_error"], abs=1e-3)
+    assert table.cell_text(n, 0) == "mean"
+    assert window.error_curve.n_curves == n
+    assert window.inspection_dock.isEnabled()
+
+
+def test_tp_fp_fn_and_error_heat_map(demo_run) -> None:
+    window, _ = demo_run
+    ev = window.model.evaluation
+    window.set_overlay("tpfpfn")
+    rgb = np.array(window.full_view.mesh.point_data["rgb"])
+    preds = [e.pred_mask for e in ev]
+    gts = [e.gt_mask for e in ev]
+    np.testing.assert_array_equal(rgb, coloring.confusion_colors(preds, gts))
+    fn_only = gts[0] & ~np.any(preds, axis=0)
+    if fn_only.any():
+        assert (rgb[fn_only] == coloring.rgb_u8(coloring.TP_FP_FN_COLORS["FN"])).all()
+    window.part_filter.setCurrentIndex(2)  # part 2 only
+    rgb2 = np.array(window.full_view.mesh.point_data["rgb"])
+    tp2 = preds[1] & gts[1]
+    assert (rgb2[tp2] == coloring.rgb_u8(window.parts_grid.views[1].color)).all()
+    window.part_filter.setCurrentIndex(0)
+    window.set_overlay("error")
+    for view, e in zip(window.parts_grid.views, ev, strict=True):
+        np.testing.assert_array_equal(np.array(view.mesh.point_data["rgb"]),
+                                      coloring.error_colors(e.errors))
+    window.timeline.set_index(0)  # moving the slider goes back to the timeline
+    assert window.overlay == "timeline"
+
+
+def test_picking_part_and_full_vertices(demo_run) -> None:
+    window, _ = demo_run
+    result = window.model.result
+    part_view = window.parts_grid.views[1]
+    j = part_view.mesh.n_points // 3
+    # a click is a surface point: pick through the same path as the VTK callback
+    vertex = part_view.pick_point(np.array(part_view.mesh.points[j]))
+    assert vertex == j
+    target = int(result.parts[1].p2p[j])
+    assert window.last_pick == {"part": 1, "part_vertex": j, "full_vertex": target}
+    assert window.full_view.marked_vertex == target and part_view.marked_vertex == j
+    assert "→ full vertex" in window.statusBar().currentMessage()
+    info = window.full_view.pick_point(np.array(window.full_view.mesh.points[target]))
+    assert info == target
+    pick = window.last_pick
+    assert pick["full_vertex"] == target and pick["part"] is not None
+    matched = result.parts[pick["part"]].p2p[pick["part_vertex"]]
+    assert np.allclose(window.model.full.vertices[matched], window.model.full.vertices[target])
+    assert pick["segment"] == int(result.labels[target])
+
+
+def test_camera_link_and_reset(demo_run) -> None:
+    window, _ = demo_run
+    full_cam, part_cam = window.full_view.camera, window.parts_grid.views[0].camera
+
+    def direction(cam):
+        d = np.subtract(cam.position, cam.focal_point)
+        return d / np.linalg.norm(d)
+
+    window.set_cameras_linked(True)
+    full_cam.Azimuth(40)
+    np.testing.assert_allclose(direction(part_cam), direction(full_cam), atol=1e-6)
+    window.link_box.setChecked(False)
+    assert not window.action_link.isChecked()
+    full_cam.Azimuth(40)
+    assert not np.allclose(direction(part_cam), direction(full_cam), atol=1e-3)
+    window.link_box.setChecked(True)
+    np.testing.assert_allclose(direction(part_cam), direction(full_cam), atol=1e-6)
+    window.action_reset_view.trigger()
+    np.testing.assert_allclose(direction(full_cam), np.ones(3) / np.sqrt(3), atol=1e-6)
+
+
+def test_export_writes_files_that_parse(demo_run, tmp_path, monkeypatch) -> None:
+    from spfc_core import export
+
+    window, _ = demo_run
+    out = tmp_path / "export"
+    written = window.export_correspondences(out)
+    assert written
+    names = {p.name for p in out.iterdir()}
+    parts = window.model.parts
+    for part, res in zip(parts, window.model.result.parts, strict=True):
+        m = read_map(out / f"{part.name}.map")  # file indices; the demo's files need no repair
+        assert len(m) == part.n_vertices
+        np.testing.assert_array_equal(m, res.p2p)
+    with np.load(out / "result.npz") as npz:
+        np.testing.assert_array_equal(npz["labels"], window.model.result.labels)
+    report = json.loads((out / "report.json").read_text())
+    assert report["evaluation"]["parts"][0]["iou"] == pytest.approx(
+        window.model.report["parts"][0]["iou"])
+    seg = export.read_segmentation_ply(out / "segmentation.ply")
+    assert seg is not None
+    assert {"result.npz", "report.json", "segmentation.ply"} <= names
+    assert not any(n.startswith(".") for n in names)
+    # a failing export shows a dialog and leaves the good files untouched
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    calls: list[tuple[str, str]] = []
+    monkeypatch.setattr(window, "show_error", lambda t, m: calls.append((t, m)))
+
+    def broken(outdir, *a, **k):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(export, "export_result", broken)
+    assert window.export_correspondences(out) is None
+    assert calls and "disk full" in calls[0][1]
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
+@pytest.mark.gui
+def test_screenshots_of_each_mode_are_not_blank(demo_run, tmp_path) -> None:
+    window, _ = demo_run
+    h = window.history
+    modes = {
+        "eta": lambda: window.timeline.set_index(h.last_eta_index()),
+        "colour": lambda: (window.set_transfer("colour"), window.timeline.set_index(len(h) - 1)),
+        "texture": lambda: (window.set_transfer("texture"),
+                            window.timeline.set_index(len(h) - 1)),
+        "tpfpfn": lambda: window.set_overlay("tpfpfn"),
+        "error": lambda: window.set_overlay("error"),
+    }
+    grabs = {}
+    for name, apply in modes.items():
+        apply()
+        path = window.save_screenshot(tmp_path / f"{name}.png")
+        assert path.read_bytes()[:8] == PNG_MAGIC
+        grab = _to_array(QImage(str(path)))
+        full = _view_pixels(window, grab, window.full_view)[::2, ::2]
+        _assert_not_blank(full, f"{name}: full view")
+        grabs[name] = full
+    assert not np.array_equal(grabs["eta"], grabs["tpfpfn"])
+    assert not np.array_equal(grabs["colour"], grabs["texture"])
+    window.set_transfer("colour")
+    window.set_overlay("timeline")
+
+
+# ---- own runs: cancel, close, errors -------------------------------------------------------
+
+
+def _demo_window(tmp_path: Path, config=None) -> MainWindow:
+    window = _make_window(tmp_path / "settings.ini", config)
+    assert window.open_demo()
+    return window
+
+
+def test_cancel_stops_the_run_quickly(qapp, tmp_path) -> None:
+    window = _demo_window(tmp_path)
+    rec = Recorder(window)
+    assert window.start_match()
+    got = []
+    window.worker.snapshot.connect(got.append)
+    _wait(lambda: any(s.stage in ("q-step", "z-step") for s in got), RUN_TIMEOUT_S,
+          "the solver to start")
+    t0 = time.monotonic()
+    window.cancel_button.click()
+    _wait(lambda: rec.outcomes, 10, "the cancelled run to end")
+    elapsed = time.monotonic() - t0
+    assert rec.outcomes == ["cancelled"]
+    assert elapsed < 1.5, f"cancel took {elapsed:.2f} s"
+    assert not window.is_running and window.match_button.isEnabled()
+    assert window.model.result is None
+    assert window.progress.format() == "cancelled"
+    window.close()
+
+
+def test_close_during_a_run_cancels_and_waits(qapp, tmp_path) -> None:
+    window = _demo_window(tmp_path)
+    assert window.start_match()
+    got = []
+    window.worker.snapshot.connect(got.append)
+    thread = window.thread
+    _wait(lambda: any(s.stage in ("q-step", "z-step") for s in got), RUN_TIMEOUT_S,
+          "the solver to start")
+    plotters = [v.plotter for v in window.shape_views]
+    t0 = time.monotonic()
+    assert window.close()
+    assert time.monotonic() - t0 < 5
+    assert thread.isFinished()
+    assert all(p._closed for p in plotters)
+    for _ in range(20):  # queued snapshots arriving after close are ignored
+        QApplication.processEvents()
+
+
+def test_solver_error_shows_dialog_and_app_stays_usable(qapp, tmp_path, errors,
+                                                        monkeypatch) -> None:
+    from spfc_core import pipeline
+
+    window = _demo_window(tmp_path)
+    rec = Recorder(window)
+
+    def broken_match(*args, **kwargs):
+        raise RuntimeError("singular matrix in the Q-step")
+
+    monkeypatch.setattr(pipeline, "match", broken_match)
+    assert window.start_match()
+    _wait(lambda: rec.outcomes, 30, "the failed run to end")
+    assert rec.outcomes == ["failed"]
+    assert errors and errors[0][0] == "Match failed"
+    assert "singular matrix" in errors[0][1] and "Traceback" not in errors[0][1]
+    assert window.match_button.isEnabled() and window.params.isEnabled()
+    assert window.open_demo()  # still usable
+    window.close()
+
+
+def test_part_larger_than_full_is_refused(qapp, tmp_path, errors) -> None:
+    big, small = icosphere(2, radius=2.0), icosphere(2, radius=1.0)
+    write_off(tmp_path / "small.off", small.vertices, small.faces)
+    write_off(tmp_path / "big.off", big.vertices, big.faces)
+    window = _make_window(tmp_path / "settings.ini")
+    assert window.open_problem(tmp_path / "small.off", [tmp_path / "big.off"])
+    assert not window.start_match()
+    assert len(errors) == 1 and "larger area" in errors[0][1] and "big" in errors[0][1]
+    assert not window.is_running and window.match_button.isEnabled()
+    window.close()
+
+
+def test_bad_ground_truth_shows_error(qapp, tmp_path, errors) -> None:
+    window = _demo_window(tmp_path)
+    bad = tmp_path / "part_1.map"
+    bad.write_text("0\n1\n2\n")  # far too few rows
+    assert not window.load_ground_truth([bad])
+    assert errors and "part_1.map" in errors[0][1]
+    assert window.model.gts[0] is not None  # the demo's ground truth is kept
+    window.close()
+
+
+def test_drop_files_and_recent_problems(qapp, tmp_path, errors) -> None:
+    full = icosphere(2)
+    z = full.vertices[:, 2]
+    paths = [tmp_path / "full.off", tmp_path / "cap.off"]
+    write_off(paths[0], full.vertices, full.faces)
+    cap, _ = full.submesh(z > 0.3)
+    write_off(paths[1], cap.vertices, cap.faces)
+    window = _make_window(tmp_path / "settings.ini")
+    mime = QMimeData()
+    mime.setUrls([QUrl.fromLocalFile(str(p)) for p in paths])
+    pos = QPointF(window.full_view.mapTo(window, QPoint(50, 50)))
+    event = QDropEvent(pos, Qt.DropAction.CopyAction, mime, Qt.MouseButton.LeftButton,
+                       Qt.KeyboardModifier.NoModifier)
+    window.dropEvent(event)
+    _wait(lambda: window.model.n_parts == 1, 10, "the dropped files to load")
+    assert window.model.full.n_vertices == full.n_vertices and not errors
+    window.close()
+    # a new window lists the problem under File > Recent problems and reopens it
+    window = _make_window(tmp_path / "settings.ini")
+    window._fill_recent_menu()
+    actions = window.recent_menu.actions()
+    assert actions and "full.off + 1 part" in actions[0].text()
+    actions[0].trigger()
+    assert window.model.n_parts == 1 and window.model.full.source == str(paths[0])
+    window.close()
+
+
+# ---- parameters and history (no run) -------------------------------------------------------
+
+
+def test_parameters_defaults_settings_and_reset(qapp, tmp_path) -> None:
+    from spfc_core.config import MatchConfig
+
+    settings = QSettings(str(tmp_path / "p.ini"), QSettings.Format.IniFormat)
+    panel = ParametersPanel(settings)
+    defaults = MatchConfig()
+    for p in PARAMS:
+        assert panel.value(p.path) == get_field(defaults, p.path), p.path
+    panel.editors["solver.k"].setValue(60)
+    panel.editors["solver.hamiltonian.tau_factor"].setValue(4.5)
+    panel.editors["refine.zoomout.k_end"].setValue(30)
+    panel.editors["refine.method"].setCurrentText("icp")
+    cfg = panel.config()
+    assert (cfg.solver.k, cfg.solver.hamiltonian.tau_factor) == (60, 4.5)
+    assert (cfg.refine.zoomout.k_end, cfg.refine.method) == (30, "icp")
+    assert cfg.solver.z_maxiter == defaults.solver.z_maxiter  # other fields untouched
+    settings.sync()
+    again = ParametersPanel(QSettings(str(tmp_path / "p.ini"), QSettings.Format.IniFormat))
+    assert again.value("solver.k") == 60 and again.value("refine.method") == "icp"
+    again.reset_button.click()
+    assert again.value("solver.k") == defaults.solver.k
+    assert again.value("refine.zoomout.k_end") is None  # "auto"
+    assert ParametersPanel(QSettings(str(tmp_path / "p.ini"),
+                                     QSettings.Format.IniFormat)).value("solver.k") == 90
+
+
+def test_history_is_bounded_and_compact() -> None:
+    h = History(max_frames=20)
+    n, m = 1000, 3
+    for t in range(100):
+        h.add_eta("z-step", f"it {t}", np.full((m + 1, n), t / 100, np.float32))
+    for s in range(10):
+        h.add_map("zoomout", f"step {s}", [np.arange(50)] * m)
+    assert len(h) <= 20 and h.n_dropped > 0
+    assert h[0].label == "it 0" and h[len(h) - 1].label == "step 9"
+    assert all(h[i].eta.dtype == np.float16 for i in range(len(h)) if not h[i].is_map)
+    for i in range(len(h)):
+        if h[i].is_map:
+            assert h.eta_of(i) is not None and h[i].p2p[0].dtype == np.int32
+    eta_frames = sum(1 for i in range(len(h)) if not h[i].is_map)
+    assert h.nbytes == eta_frames * 2 * (m + 1) * n + sum(
+        sum(p.nbytes for p in h[i].p2p) for i in range(len(h)) if h[i].is_map)
+
+
+# ---- command line --------------------------------------------------------------------------
+
+
+@pytest.mark.gui
+def test_cli_auto_match_screenshot(tmp_path) -> None:
+    try:
+        find_demo()
+    except FileNotFoundError as exc:
+        pytest.skip(f"demo assets missing: {exc}")
+    config = tmp_path / "fast.json"
+    config.write_text(fast_test_config().to_json())
+    target = tmp_path / "auto.png"
+    env = dict(os.environ, **{SETTINGS_ENV: str(tmp_path / "s.ini")})
+    proc = subprocess.run(
+        [sys.executable, "-m", "spfc_gui.app", "--demo", "--auto-match", "--config", str(config),
+         "--show", "tpfpfn", "--screenshot", str(target), "--quit"],
+        capture_output=True, text=True, timeout=RUN_TIMEOUT_S, env=env,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert target.read_bytes()[:8] == PNG_MAGIC
+    _assert_not_blank(_to_array(QImage(str(target))), "--auto-match screenshot")
