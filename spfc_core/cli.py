@@ -270,21 +270,12 @@ def _cmd_make_multipart(args: argparse.Namespace) -> int:
 
 
 def _write_off(path: Path, vertices: np.ndarray, faces: np.ndarray) -> None:
-    import os
-    import tempfile
+    from .fileio import atomic_write_text
 
     lines = ["OFF", f"{len(vertices)} {len(faces)} 0"]
     lines += [f"{x:.9g} {y:.9g} {z:.9g}" for x, y, z in vertices]
     lines += [f"3 {a} {b} {c}" for a, b, c in faces]
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write("\n".join(lines) + "\n")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
+    atomic_write_text(path, "\n".join(lines) + "\n")
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="spfc", description="SPFC multi-part shape matching")

@@ -25,7 +25,6 @@ import gzip
 import logging
 import os
 import re
-import tempfile
 import warnings
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
@@ -38,6 +37,7 @@ from numpy.typing import NDArray
 from scipy.sparse.csgraph import connected_components, dijkstra
 
 from .errors import GroundTruthError, InputError, MeshError
+from .fileio import atomic_write_text
 from .mesh import Shape, load_mesh, mesh_format
 
 log = logging.getLogger(__name__)
@@ -291,31 +291,6 @@ def _as_int(path: str | Path, values: FloatArray, what: str) -> IntArray:
     return values.astype(np.int64)
 
 
-def _atomic_write_text(path: str | Path, text: str) -> None:
-    """Write ``text`` atomically (temp file in the same folder + ``os.replace``); ``.gz`` aware."""
-    p = Path(path)
-    if p.is_dir():
-        raise InputError(p, "is a directory, not a file")
-    if not p.parent.exists():
-        raise InputError(p, f"folder {p.parent} does not exist")
-    data = text.encode("utf-8")
-    if p.suffix.lower() == ".gz":
-        data = gzip.compress(data, mtime=0)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, p)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-
-
 def file_vertex_count(shape: Shape) -> int:
     """Number of vertices in ``shape``'s source file (OFF header when readable)."""
     if shape.n_source_vertices is not None:
@@ -514,7 +489,7 @@ def write_baryc_gt(path: str | Path, tri: NDArray, weights: NDArray) -> None:
             path, f"need (r,) triangles and (r, 3) weights, got {tri.shape}, {w.shape}"
         )
     lines = [f"{t + 1:d} {a:.9e} {b:.9e} {c:.9e}" for t, (a, b, c) in zip(tri, w, strict=True)]
-    _atomic_write_text(path, "\n".join(lines) + "\n")
+    atomic_write_text(path, "\n".join(lines) + "\n")
 
 
 def read_vts(path: str | Path, n_vertices: int | None = None) -> IntArray:
@@ -548,7 +523,7 @@ def write_vts(path: str | Path, vts: NDArray) -> None:
     v = np.asarray(vts, dtype=np.int64)
     if v.ndim != 1 or (v.size and v.min() < 0):
         raise InputError(path, "vts must be a 1-D array of non-negative 0-based indices")
-    _atomic_write_text(path, "\n".join(str(int(x) + 1) for x in v) + "\n")
+    atomic_write_text(path, "\n".join(str(int(x) + 1) for x in v) + "\n")
 
 
 def vts_map(vts_src: NDArray, vts_dst: NDArray, n_src: int) -> IntArray:
@@ -602,7 +577,7 @@ def write_map(path: str | Path, vertex_map: NDArray) -> None:
         raise InputError(path, f"map must be a 1-D integer array, got {m.dtype} {m.shape}")
     if m.size and m.min() < -1:
         raise InputError(path, f"map entries must be >= -1, got {int(m.min())}")
-    _atomic_write_text(path, "\n".join(str(int(x)) for x in m) + "\n")
+    atomic_write_text(path, "\n".join(str(int(x)) for x in m) + "\n")
 
 
 # ---- shape-aware loading -------------------------------------------------------------------

@@ -46,7 +46,7 @@ import shutil
 import struct
 import sys
 import tempfile
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -54,6 +54,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import InputError, MeshError
+from .fileio import atomic_write_bytes, atomic_write_path  # noqa: F401 (re-exported)
 
 if TYPE_CHECKING:
     from .datasets import GroundTruth
@@ -115,62 +116,6 @@ def _jsonable(obj: Any) -> Any:
     if isinstance(obj, Path):
         return str(obj)
     return obj
-
-
-def atomic_write_bytes(path: str | Path, data: bytes | Callable[[Any], None]) -> None:
-    """Write a file atomically: temp file in the same folder, fsync, :func:`os.replace`.
-
-    Parameters
-    ----------
-    path : str or Path
-    data : bytes or callable
-        The content, or a function that writes it to the binary file object it receives.
-
-    Raises
-    ------
-    InputError
-        When the folder does not exist or ``path`` is a directory. On any other failure the
-        temporary file is removed and the exception propagates; ``path`` is untouched.
-    """
-    p = Path(path)
-    if p.is_dir():
-        raise InputError(p, "is a directory, not a file")
-    if not p.parent.is_dir():
-        raise InputError(p, f"folder {p.parent} does not exist")
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
-    except OSError as exc:
-        raise InputError(p, f"cannot write ({exc.strerror or exc})") from None
-    try:
-        try:  # mkstemp creates 0600 files: keep an existing file's mode, else 0644 - umask
-            mode = p.stat().st_mode & 0o777 if p.exists() else 0o666 & ~_umask()
-            os.fchmod(fd, mode)
-        except OSError:
-            pass
-        with os.fdopen(fd, "wb") as fh:
-            if callable(data):
-                data(fh)
-            else:
-                fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, p)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-
-
-def _umask() -> int:
-    try:
-        for line in Path("/proc/self/status").read_text().splitlines():
-            if line.startswith("Umask:"):
-                return int(line.split()[1], 8)
-    except (OSError, ValueError):
-        pass
-    return 0o022
 
 
 def atomic_write_json(path: str | Path, obj: Any) -> None:

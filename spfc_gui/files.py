@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from PySide6.QtCore import QSettings
+
+from spfc_core.fileio import atomic_write_path
 
 MESH_SUFFIXES = (".off", ".ply", ".obj", ".stl")
 GT_SUFFIXES = (".map", ".baryc_gt", ".baryc_gt_sym")
@@ -60,28 +60,12 @@ def pair_ground_truth(gt_paths: Sequence[str | Path], part_sources: Sequence[str
     return out
 
 
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
 def atomic_write(path: str | Path, write: Callable[[Path], None]) -> Path:
     """Write through a temporary file in the same folder, then rename over ``path``.
 
     ``write(tmp_path)`` produces the file; if it raises, ``path`` is untouched.
     """
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual permissions
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return atomic_write_path(path, write, suffix=Path(path).suffix)
 
 
 # ---- recent problems -------------------------------------------------------------------------
