@@ -130,8 +130,21 @@ POSE: dict[str, tuple[tuple[float, float, float], float]] = {
 
 # Part of every bone: 0 = front (head, neck, front legs), 1 = torso (split by the cuts),
 # 2 = rear (tail, hind legs).
-GROUP = {"spine": 1, "neck": 0, "head": 0, "tail1": 2, "tail2": 2, "fl_upper": 0, "fl_lower": 0,
-         "fr_upper": 0, "fr_lower": 0, "hl_upper": 2, "hl_lower": 2, "hr_upper": 2, "hr_lower": 2}
+GROUP = {
+    "spine": 1,
+    "neck": 0,
+    "head": 0,
+    "tail1": 2,
+    "tail2": 2,
+    "fl_upper": 0,
+    "fl_lower": 0,
+    "fr_upper": 0,
+    "fr_lower": 0,
+    "hl_upper": 2,
+    "hl_lower": 2,
+    "hr_upper": 2,
+    "hr_lower": 2,
+}
 # Oblique torso cuts (normal, point). The front cut passes behind the front hips and the base of
 # the neck; the rear one is shifted along its normal until the middle and rear areas are equal.
 FRONT_CUT = ((1.0, 0.1, -0.25), (0.26, 0.0, -0.25))
@@ -293,7 +306,10 @@ def sample_surface(h: float, offset: float, edge: float) -> tuple[Array, NDArray
     ms.add_mesh(pymeshlab.Mesh(vertex_matrix=verts, face_matrix=faces.astype(np.int32)))
     ms.meshing_remove_duplicate_vertices()
     ms.meshing_isotropic_explicit_remeshing(
-        iterations=10, targetlen=pymeshlab.PureValue(edge), featuredeg=180.0, checksurfdist=False,
+        iterations=10,
+        targetlen=pymeshlab.PureValue(edge),
+        featuredeg=180.0,
+        checksurfdist=False,
     )
     m = ms.current_mesh()
     verts = project_to_surface(np.asarray(m.vertex_matrix(), dtype=np.float64))
@@ -340,10 +356,13 @@ def bone_transforms() -> list[Array]:
 
 def skin_weights(p: Array, power: float = 4.0) -> Array:
     """(m, n_bones) weights from radius-normalised distances to the bone segments."""
-    d = np.stack([
-        sdf_round_cone(p, np.asarray(b.head), np.asarray(b.tail), 0.0, 0.0) / b.radius
-        for b in BONES
-    ], axis=1)
+    d = np.stack(
+        [
+            sdf_round_cone(p, np.asarray(b.head), np.asarray(b.tail), 0.0, 0.0) / b.radius
+            for b in BONES
+        ],
+        axis=1,
+    )
     w = np.maximum(d, 1e-3) ** (-power)
     return w / w.sum(1, keepdims=True)
 
@@ -369,8 +388,12 @@ def vertex_areas(verts: Array, faces: NDArray) -> Array:
     return np.bincount(faces.ravel(), weights=np.repeat(fa / 3, 3), minlength=len(verts))
 
 
-def cut_value(verts: Array, normal: tuple[float, float, float], point: tuple[float, float, float],
-              phase: NDArray) -> Array:
+def cut_value(
+    verts: Array,
+    normal: tuple[float, float, float],
+    point: tuple[float, float, float],
+    phase: NDArray,
+) -> Array:
     """Signed distance to a gently waved cut plane (positive on the side ``normal`` points to)."""
     n = np.asarray(normal) / np.linalg.norm(normal)
     wave = 0.02 * np.sin(6.0 * verts[:, 1] + phase[0]) * np.cos(5.0 * verts[:, 2] + phase[1])
@@ -528,9 +551,13 @@ def build(out: Path) -> dict:
     write_off(out / "full.off", full_v, full_f)
     np.save(out / "full_uv.npy", cylindrical_uv(full_v))
     stats: dict = {
-        "seed": SEED, "full_vertices": len(full_v), "full_faces": len(full_f),
-        "full_area": mesh_area(full_v, full_f), "deformed_vertices": len(rest_v),
-        "deformed_area": mesh_area(deformed_v, rest_f), "parts": [],
+        "seed": SEED,
+        "full_vertices": len(full_v),
+        "full_faces": len(full_f),
+        "full_area": mesh_area(full_v, full_f),
+        "deformed_vertices": len(rest_v),
+        "deformed_area": mesh_area(deformed_v, rest_f),
+        "parts": [],
     }
     rng = np.random.default_rng(SEED)
     for k, keep in enumerate(parts, start=1):
@@ -540,22 +567,30 @@ def build(out: Path) -> dict:
         skin_ratio = edge_ratios(rv, pf, pv, np.arange(len(rv)))
         write_off(out / f"part_{k}.off", pv, pf)
         np.savetxt(out / f"part_{k}.map", gt, fmt="%d")
-        stats["parts"].append({
-            "file": f"part_{k}.off", "vertices": len(pv), "faces": len(pf),
-            "area": mesh_area(pv, pf), "rest_area": mesh_area(rv, pf),
-            "edge_ratio_gt": float(np.median(edge_ratios(pv, pf, full_v, gt))),
-            "edge_ratio_random": float(np.median(edge_ratios(
-                pv, pf, full_v, rng.integers(0, len(full_v), len(pv))))),
-            "edge_ratio_skinning": float(np.median(skin_ratio)),
-            "edge_ratio_skinning_p5_p95": np.percentile(skin_ratio, [5, 95]).tolist(),
-            "boundary_loops": n_boundary_loops(pf),
-        })
+        stats["parts"].append(
+            {
+                "file": f"part_{k}.off",
+                "vertices": len(pv),
+                "faces": len(pf),
+                "area": mesh_area(pv, pf),
+                "rest_area": mesh_area(rv, pf),
+                "edge_ratio_gt": float(np.median(edge_ratios(pv, pf, full_v, gt))),
+                "edge_ratio_random": float(
+                    np.median(edge_ratios(pv, pf, full_v, rng.integers(0, len(full_v), len(pv))))
+                ),
+                "edge_ratio_skinning": float(np.median(skin_ratio)),
+                "edge_ratio_skinning_p5_p95": np.percentile(skin_ratio, [5, 95]).tolist(),
+                "boundary_loops": n_boundary_loops(pf),
+            }
+        )
     stats["parts_area_fraction"] = sum(p["area"] for p in stats["parts"]) / stats["full_area"]
-    stats["parts_rest_area_fraction"] = (sum(p["rest_area"] for p in stats["parts"])
-                                         / stats["full_area"])
+    stats["parts_rest_area_fraction"] = (
+        sum(p["rest_area"] for p in stats["parts"]) / stats["full_area"]
+    )
     images = [set(gt_all[keep].tolist()) for keep in parts]
     stats["image_overlap_vertices"] = sum(
-        len(images[i] & images[j]) for i in range(3) for j in range(i + 1, 3))
+        len(images[i] & images[j]) for i in range(3) for j in range(i + 1, 3)
+    )
     stats["full_mean_edge"] = mean_edge(full_v, full_f)
     stats["deformed_mean_edge"] = mean_edge(rest_v, rest_f)
     used = np.concatenate(parts)
@@ -572,8 +607,10 @@ def check_closed(verts: Array, faces: NDArray, what: str) -> None:
     n_comp = len(np.unique(face_components(faces, len(verts))))
     euler = len(verts) - len(edges) + len(faces)
     if not (cnt == 2).all() or n_comp != 1 or euler != 2:
-        raise RuntimeError(f"{what}: edge counts {np.unique(cnt)}, {n_comp} components, "
-                           f"Euler characteristic {euler}")
+        raise RuntimeError(
+            f"{what}: edge counts {np.unique(cnt)}, {n_comp} components, "
+            f"Euler characteristic {euler}"
+        )
 
 
 def n_boundary_loops(faces: NDArray) -> int:
@@ -598,20 +635,31 @@ def readme(st: dict) -> str:
         f"| `{p['file']}` | {p['vertices']} | {p['faces']} | {p['area']:.4f} "
         f"({p['area'] / st['full_area']:.1%}) | {p['boundary_loops']} | {p['edge_ratio_gt']:.3f} "
         f"| {p['edge_ratio_skinning']:.3f} |"
-        for p in st["parts"])
+        for p in st["parts"]
+    )
     null = 1.0 - st["parts_rest_area_fraction"]
     return README_TEMPLATE.format(
-        st=st, rows=rows, pose=pose, null=null, pymeshlab=version("pymeshlab"),
-        frac=st["parts_area_fraction"], rest_frac=st["parts_rest_area_fraction"],
+        st=st,
+        rows=rows,
+        pose=pose,
+        null=null,
+        pymeshlab=version("pymeshlab"),
+        frac=st["parts_area_fraction"],
+        rest_frac=st["parts_rest_area_fraction"],
         gt_med=st["gt_distance_median"] / st["full_mean_edge"],
-        gt_max=st["gt_distance_max"] / st["full_mean_edge"], tip=TIP_RADIUS,
-        tail=tuple(float(x) for x in TAIL_TIP), blend=BLEND, st_full_edge=FULL_EDGE,
+        gt_max=st["gt_distance_max"] / st["full_mean_edge"],
+        tip=TIP_RADIUS,
+        tail=tuple(float(x) for x in TAIL_TIP),
+        blend=BLEND,
+        st_full_edge=FULL_EDGE,
         st_part_edge=PART_EDGE,
         ratios=", ".join(f"{p['edge_ratio_gt']:.3f}" for p in st["parts"]),
         random=", ".join(f"{p['edge_ratio_random']:.0f}" for p in st["parts"]),
         skin=", ".join(f"{p['edge_ratio_skinning']:.3f}" for p in st["parts"]),
-        skin_range=", ".join("{:.2f}-{:.2f}".format(*p["edge_ratio_skinning_p5_p95"])
-                             for p in st["parts"]))
+        skin_range=", ".join(
+            "{:.2f}-{:.2f}".format(*p["edge_ratio_skinning_p5_p95"]) for p in st["parts"]
+        ),
+    )
 
 
 README_TEMPLATE = """\

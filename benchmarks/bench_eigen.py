@@ -27,7 +27,7 @@ from spfc_core import MeshWarning, Shape, load_mesh
 
 def _time_ours(shape: Shape, k: int) -> tuple[float, np.ndarray]:
     fresh = Shape(shape.vertices, shape.faces, shape.name)
-    fresh.stiffness, fresh.mass  # operators are not part of the eigen timing
+    _ = fresh.stiffness, fresh.mass  # operators are not part of the eigen timing
     t0 = time.perf_counter()
     evals, _ = fresh.eigenpairs(k)
     return time.perf_counter() - t0, evals
@@ -53,10 +53,14 @@ def main() -> None:
     files = sorted(null_dir.glob("*.off.gz"))
     if args.classes:
         files = [f for f in files if f.name.split(".")[0] in args.classes]
-    print(f"# machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores; "
-          f"k = {args.k}, median of {args.repeats}")
-    print(f"{'shape':10s} {'n':>6s} {'ours [s]':>9s} {'plain eigsh [s]':>16s} {'ratio':>6s} "
-          f"{'max rel. diff':>13s}")
+    print(
+        f"# machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores; "
+        f"k = {args.k}, median of {args.repeats}"
+    )
+    print(
+        f"{'shape':10s} {'n':>6s} {'ours [s]':>9s} {'plain eigsh [s]':>16s} {'ratio':>6s} "
+        f"{'max rel. diff':>13s}"
+    )
     ours_all = []
     for f in files:
         with warnings.catch_warnings():

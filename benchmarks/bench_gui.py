@@ -37,8 +37,10 @@ def _problem(subdivisions: int):
     m = trimesh.creation.icosphere(subdivisions=subdivisions)
     full = Shape.from_arrays(m.vertices, m.faces, name="sphere")
     z = full.vertices[:, 2]
-    parts = [full.submesh(mask, name=f"cap_{i}")[0]
-             for i, mask in enumerate([z > 0.5, z < -0.5, np.abs(full.vertices[:, 0]) > 0.8])]
+    parts = [
+        full.submesh(mask, name=f"cap_{i}")[0]
+        for i, mask in enumerate([z > 0.5, z < -0.5, np.abs(full.vertices[:, 0]) > 0.8])
+    ]
     return full, parts
 
 
@@ -85,8 +87,7 @@ def _time_frames(app, window, indices, repeat: int) -> str:
         t2 = time.perf_counter()
         render.append(t1 - t0)
         total.append(t2 - t0)
-    return (f"{np.median(render) * 1e3:6.1f} ms  (with Qt repaint: "
-            f"{np.median(total) * 1e3:6.1f} ms)")
+    return f"{np.median(render) * 1e3:6.1f} ms  (with Qt repaint: {np.median(total) * 1e3:6.1f} ms)"
 
 
 def bench_frames(args) -> None:
@@ -97,12 +98,16 @@ def bench_frames(args) -> None:
     eta_idx = [i for i in range(len(h)) if not h[i].is_map]
     map_idx = [i for i in range(len(h)) if h[i].is_map]
     eta_bytes = sum(h[i].nbytes for i in eta_idx)
-    print(f"full {full.n_vertices} vertices, parts {[p.n_vertices for p in parts]}, "
-          f"view {window.full_view.plotter.width()}x{window.full_view.plotter.height()} px")
-    print(f"history: {len(h)} frames ({len(eta_idx)} eta, {len(map_idx)} map), "
-          f"{h.nbytes / 2**20:.1f} MiB total, eta frames {eta_bytes / 2**20:.1f} MiB "
-          f"({eta_bytes / len(eta_idx) / 1024:.0f} KiB/frame, float16), "
-          f"max_frames={h.max_frames}")
+    print(
+        f"full {full.n_vertices} vertices, parts {[p.n_vertices for p in parts]}, "
+        f"view {window.full_view.plotter.width()}x{window.full_view.plotter.height()} px"
+    )
+    print(
+        f"history: {len(h)} frames ({len(eta_idx)} eta, {len(map_idx)} map), "
+        f"{h.nbytes / 2**20:.1f} MiB total, eta frames {eta_bytes / 2**20:.1f} MiB "
+        f"({eta_bytes / len(eta_idx) / 1024:.0f} KiB/frame, float16), "
+        f"max_frames={h.max_frames}"
+    )
     print(f"eta frame (full view only):       {_time_frames(app, window, eta_idx, args.repeat)}")
     window.display.transfer = "colour"
     print(f"colour transfer frame (4 views):  {_time_frames(app, window, map_idx, args.repeat)}")
@@ -146,10 +151,14 @@ def bench_match(args) -> None:
         time.sleep(0.001)
     timer.stop()
     g = np.array(gaps[1:]) * 1e3
-    print(f"match on the demo ({ended[0]}) in {time.perf_counter() - t0:.1f} s, "
-          f"{len(window.history)} frames recorded")
-    print(f"GUI heartbeat gaps: median {np.median(g):.1f} ms, p99 {np.percentile(g, 99):.1f} ms, "
-          f"max {g.max():.1f} ms, {int((g > 100).sum())} gaps > 100 ms")
+    print(
+        f"match on the demo ({ended[0]}) in {time.perf_counter() - t0:.1f} s, "
+        f"{len(window.history)} frames recorded"
+    )
+    print(
+        f"GUI heartbeat gaps: median {np.median(g):.1f} ms, p99 {np.percentile(g, 99):.1f} ms, "
+        f"max {g.max():.1f} ms, {int((g > 100).sum())} gaps > 100 ms"
+    )
     window.close()
 
 

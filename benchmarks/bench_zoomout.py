@@ -181,8 +181,9 @@ def main() -> None:
     ap.add_argument("--variants", nargs="+", default=["knn", "reg", "knn-fullres", "icp", "pyfm"])
     ap.add_argument("--noise", type=float, default=2.0)
     ap.add_argument("--mask", action="store_true", help="also run knn/reg with the gt region mask")
-    ap.add_argument("--cache", type=Path, default=Path(os.environ.get("TMPDIR", "/tmp"))
-                    / "spfc_bench_eigs")
+    ap.add_argument(
+        "--cache", type=Path, default=Path(os.environ.get("TMPDIR", "/tmp")) / "spfc_bench_eigs"
+    )
     args = ap.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     root = Path(os.environ.get("SPFC_DATA", "/work/shared/data")) / "shrec16_partial_train"
@@ -227,8 +228,12 @@ def main() -> None:
                 starts[s] = ("gt", m)
         mask = null.grow(np.isin(np.arange(null.n_vertices), gt), 3)
         log.info(
-            "%s: n_part %d, n_full %d, r %d, start size 10x%d", part_name, part.n_vertices,
-            null.n_vertices, r, kf0,
+            "%s: n_part %d, n_full %d, r %d, start size 10x%d",
+            part_name,
+            part.n_vertices,
+            null.n_vertices,
+            r,
+            kf0,
         )
         maps: dict[str, tuple[str, np.ndarray]] = {}
         times: dict[str, tuple[float, float]] = {}
@@ -242,8 +247,9 @@ def main() -> None:
                 if off is not None:
                     cfg.k_end = max(cfg.k0, int(round(r)) + off)
                 t, c = time.perf_counter(), time.process_time()
-                res = zoomout(ep, mp, ef, mf, init_p2p=p0, r=r, k=K, config=cfg, evals_part=lp,
-                              target_mask=tm)
+                res = zoomout(
+                    ep, mp, ef, mf, init_p2p=p0, r=r, k=K, config=cfg, evals_part=lp, target_mask=tm
+                )
                 name = f"{sname}|{var}" + ("+mask" if tm is not None else "")
                 times[name] = (time.perf_counter() - t, time.process_time() - c)
                 maps[name] = (gname, res.p2p)
@@ -262,8 +268,14 @@ def main() -> None:
             w, c = times.get(name, (float("nan"), float("nan")))
             s, v = name.split("|")
             rows.append((part_name, s, v, 100 * e.mean(), float((e < 0.05).mean()), w, c))
-            log.info("  %-26s mean %6.2f  <0.05 %.3f  wall %.2fs  cpu %.2fs", name,
-                     100 * e.mean(), (e < 0.05).mean(), w, c)
+            log.info(
+                "  %-26s mean %6.2f  <0.05 %.3f  wall %.2fs  cpu %.2fs",
+                name,
+                100 * e.mean(),
+                (e < 0.05).mean(),
+                w,
+                c,
+            )
     print("part,start,variant,mean_x100,frac_lt_0.05,wall_s,cpu_s")  # noqa: T201
     for r_ in rows:
         print(f"{r_[0]},{r_[1]},{r_[2]},{r_[3]:.2f},{r_[4]:.3f},{r_[5]:.2f},{r_[6]:.2f}")  # noqa: T201

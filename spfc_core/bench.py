@@ -67,8 +67,13 @@ METHODS = ("spfc", "no-rpart", "fspm-independent", "wks")
 REFINE_METHODS = ("regzoomout", "zoomout", "icp", "none")
 GT_FORMATS = ("auto", "map", "baryc_gt", "vts")
 
-_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
-                "NUMBA_NUM_THREADS", "VECLIB_MAXIMUM_THREADS")
+_THREAD_VARS = (
+    "OMP_NUM_THREADS",
+    "OPENBLAS_NUM_THREADS",
+    "MKL_NUM_THREADS",
+    "NUMBA_NUM_THREADS",
+    "VECLIB_MAXIMUM_THREADS",
+)
 
 
 # --------------------------------------------------------------------------------------------
@@ -76,8 +81,9 @@ _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
 # --------------------------------------------------------------------------------------------
 
 
-def method_config(method: str, base: MatchConfig | None = None,
-                  refine: str | None = None, seed: int | None = None) -> MatchConfig:
+def method_config(
+    method: str, base: MatchConfig | None = None, refine: str | None = None, seed: int | None = None
+) -> MatchConfig:
     """The :class:`MatchConfig` of a benchmark method.
 
     Parameters
@@ -92,8 +98,9 @@ def method_config(method: str, base: MatchConfig | None = None,
         Overrides ``solver.seed``.
     """
     if method not in METHODS:
-        raise InputError("--method", f"unknown method {method!r}; expected one of "
-                         + ", ".join(METHODS))
+        raise InputError(
+            "--method", f"unknown method {method!r}; expected one of " + ", ".join(METHODS)
+        )
     cfg = MatchConfig.from_dict((base or MatchConfig()).to_dict())
     if method == "no-rpart":
         cfg.solver.gamma1 = 0.0
@@ -104,8 +111,10 @@ def method_config(method: str, base: MatchConfig | None = None,
         cfg.solver.descriptors.kind = "wks"
     if refine is not None:
         if refine not in REFINE_METHODS:
-            raise InputError("--refine", f"unknown refinement {refine!r}; expected one of "
-                             + ", ".join(REFINE_METHODS))
+            raise InputError(
+                "--refine",
+                f"unknown refinement {refine!r}; expected one of " + ", ".join(REFINE_METHODS),
+            )
         cfg.refine.method = refine
     if seed is not None:
         cfg.solver.seed = int(seed)
@@ -175,8 +184,11 @@ def resolve_root(protocol: str, root: str | Path | None) -> Path:
     """The dataset folder of a protocol: ``root``, its known sub-folder, or ``$SPFC_DATA``'s."""
     from .datasets import default_data_root
 
-    sub = {"shrec16": "shrec16_partial_train", "shrec16-multipart": "shrec16_partial_train",
-           "faust-multipart": "faust_r_5k_ren2018"}.get(protocol)
+    sub = {
+        "shrec16": "shrec16_partial_train",
+        "shrec16-multipart": "shrec16_partial_train",
+        "faust-multipart": "faust_r_5k_ren2018",
+    }.get(protocol)
     if root is None:
         if protocol == "pairs":
             raise InputError("--root", "the pairs protocol needs --root FILE.csv")
@@ -222,9 +234,19 @@ def list_problems(spec: BenchSpec) -> list[Problem]:
                 pname = f"{name}_m{spec.parts}_s{spec.split_seed}"
                 if spec.holes:
                     pname += f"_h{spec.holes}"
-                probs.append(Problem(pname, spec.protocol, str(root), {
-                    "partial": name, "m": spec.parts, "seed": spec.split_seed,
-                    "holes": spec.holes}))
+                probs.append(
+                    Problem(
+                        pname,
+                        spec.protocol,
+                        str(root),
+                        {
+                            "partial": name,
+                            "m": spec.parts,
+                            "seed": spec.split_seed,
+                            "holes": spec.holes,
+                        },
+                    )
+                )
     elif spec.protocol == "faust-multipart":
         ds_f = FaustR(root)
         subjects = sorted({ds_f.subject(i) for i in ds_f.indices})
@@ -235,13 +257,21 @@ def list_problems(spec: BenchSpec) -> list[Problem]:
             pname = f"{ds_f.name(i)}_to_{ds_f.name(j)}_m{spec.parts}_s{spec.split_seed}"
             if spec.holes:
                 pname += f"_h{spec.holes}"
-            probs.append(Problem(pname, spec.protocol, str(root), {
-                "i": i, "j": j, "m": spec.parts, "seed": spec.split_seed, "holes": spec.holes}))
+            probs.append(
+                Problem(
+                    pname,
+                    spec.protocol,
+                    str(root),
+                    {"i": i, "j": j, "m": spec.parts, "seed": spec.split_seed, "holes": spec.holes},
+                )
+            )
     elif spec.protocol == "pairs":
         probs = read_pairs_csv(root)
     else:
-        raise InputError("PROTOCOL", f"unknown protocol {spec.protocol!r}; expected one of "
-                         + ", ".join(PROTOCOLS))
+        raise InputError(
+            "PROTOCOL",
+            f"unknown protocol {spec.protocol!r}; expected one of " + ", ".join(PROTOCOLS),
+        )
     if spec.limit is not None:
         probs = probs[: max(int(spec.limit), 0)]
     return probs
@@ -277,13 +307,15 @@ def read_pairs_csv(path: str | Path) -> list[Problem]:
     for key, names in alias.items():
         col[key] = next((fields[n] for n in names if n in fields), None)
         if col[key] is None:
-            raise InputError(p, f"CSV header has no {key!r} column (found: "
-                             f"{', '.join(reader.fieldnames)})")
+            raise InputError(
+                p, f"CSV header has no {key!r} column (found: {', '.join(reader.fieldnames)})"
+            )
     for opt in ("format", "name", "gts_sym", "full_gt"):
         col[opt] = fields.get(opt)
     base = p.parent
     probs, seen = [], set()
     for lineno, row in enumerate(reader, start=2):
+
         def get(key: str, row: dict = row) -> str:
             c = col.get(key)
             return (row.get(c) or "").strip() if c else ""
@@ -297,16 +329,21 @@ def read_pairs_csv(path: str | Path) -> list[Problem]:
         if not full or not parts:
             raise InputError(where, "needs a full shape and at least one part")
         if fmt not in GT_FORMATS:
-            raise InputError(where, f"unknown format {fmt!r}; expected one of "
-                             + ", ".join(GT_FORMATS))
+            raise InputError(
+                where, f"unknown format {fmt!r}; expected one of " + ", ".join(GT_FORMATS)
+            )
         if len(gts) != len(parts):
-            raise InputError(where, f"{len(parts)} parts but {len(gts)} ground-truth files; "
-                             "give one per part, ';'-separated")
+            raise InputError(
+                where,
+                f"{len(parts)} parts but {len(gts)} ground-truth files; "
+                "give one per part, ';'-separated",
+            )
         if syms and len(syms) != len(parts):
             raise InputError(where, f"{len(parts)} parts but {len(syms)} gts_sym files")
         if fmt == "vts" and not get("full_gt"):
-            raise InputError(where, "format vts needs a full_gt column with the full "
-                             "shape's .vts file")
+            raise InputError(
+                where, "format vts needs a full_gt column with the full shape's .vts file"
+            )
 
         def absp(s: str) -> str:
             q = Path(s).expanduser()
@@ -321,10 +358,21 @@ def read_pairs_csv(path: str | Path) -> list[Problem]:
         if name in seen:
             raise InputError(where, f"duplicate problem name {name!r}")
         seen.add(name)
-        probs.append(Problem(name, "pairs", str(p), {
-            "full": absp(full), "parts": [absp(x) for x in parts], "gts": [absp(x) for x in gts],
-            "gts_sym": [absp(x) for x in syms], "format": fmt,
-            "full_gt": absp(get("full_gt")) if get("full_gt") else None}))
+        probs.append(
+            Problem(
+                name,
+                "pairs",
+                str(p),
+                {
+                    "full": absp(full),
+                    "parts": [absp(x) for x in parts],
+                    "gts": [absp(x) for x in gts],
+                    "gts_sym": [absp(x) for x in syms],
+                    "format": fmt,
+                    "full_gt": absp(get("full_gt")) if get("full_gt") else None,
+                },
+            )
+        )
     if not probs:
         raise InputError(p, "CSV file has no problem rows")
     return probs
@@ -427,31 +475,40 @@ def load_problem(prob: Problem) -> LoadedProblem:
     if prob.protocol == "shrec16-multipart":
         ds = _dataset("shrec", prob.root)
         part, full, gt, _ = ds.load(a["partial"])
-        mp = make_multipart(part, full, gt, m=a["m"], seed=a["seed"], holes=a["holes"],
-                            name=prob.name)
-        return LoadedProblem(mp.full, mp.parts, mp.gts, None,
-                             int(mp.metadata.get("close_rings", 1)))
+        mp = make_multipart(
+            part, full, gt, m=a["m"], seed=a["seed"], holes=a["holes"], name=prob.name
+        )
+        return LoadedProblem(
+            mp.full, mp.parts, mp.gts, None, int(mp.metadata.get("close_rings", 1))
+        )
     if prob.protocol == "faust-multipart":
         ds = _dataset("faust", prob.root)
         i, j = a["i"], a["j"]
         src, full = ds.shape(i), ds.shape(j)
-        mp = make_multipart(src, full, ds.pair_gt(i, j), m=a["m"], seed=a["seed"],
-                            holes=a["holes"], name=prob.name)
-        return LoadedProblem(mp.full, mp.parts, mp.gts, None,
-                             int(mp.metadata.get("close_rings", 1)))
+        mp = make_multipart(
+            src, full, ds.pair_gt(i, j), m=a["m"], seed=a["seed"], holes=a["holes"], name=prob.name
+        )
+        return LoadedProblem(
+            mp.full, mp.parts, mp.gts, None, int(mp.metadata.get("close_rings", 1))
+        )
     if prob.protocol == "pairs":
         full = _mesh(a["full"])
         parts = [_mesh(x) for x in a["parts"]]
         if a["format"] == "vts":
-            gts = [load_vts_pair(g, a["full_gt"], part, full)
-                   for g, part in zip(a["gts"], parts, strict=True)]
+            gts = [
+                load_vts_pair(g, a["full_gt"], part, full)
+                for g, part in zip(a["gts"], parts, strict=True)
+            ]
         else:
-            gts = [_load_gt(g, a["format"], full, part)
-                   for g, part in zip(a["gts"], parts, strict=True)]
+            gts = [
+                _load_gt(g, a["format"], full, part)
+                for g, part in zip(a["gts"], parts, strict=True)
+            ]
         syms = None
         if a.get("gts_sym"):
-            syms = [_load_gt(g, "auto", full, part)
-                    for g, part in zip(a["gts_sym"], parts, strict=True)]
+            syms = [
+                _load_gt(g, "auto", full, part) for g, part in zip(a["gts_sym"], parts, strict=True)
+            ]
         cover = min((g.coverage for g in gts), default=1.0)
         return LoadedProblem(full, parts, gts, syms, 1 if cover >= 0.95 else 2)
     raise InputError("protocol", f"unknown protocol {prob.protocol!r}")
@@ -465,8 +522,9 @@ def _load_gt(path: str, fmt: str, full, part):
     if fmt == "map" and not low.endswith(".map"):
         raise GroundTruthError(path, "format is 'map' but the file does not end in .map")
     if fmt == "baryc_gt" and not (low.endswith(".baryc_gt") or low.endswith(".baryc_gt_sym")):
-        raise GroundTruthError(path, "format is 'baryc_gt' but the file does not end in "
-                               ".baryc_gt or .baryc_gt_sym")
+        raise GroundTruthError(
+            path, "format is 'baryc_gt' but the file does not end in .baryc_gt or .baryc_gt_sym"
+        )
     return load_ground_truth(path, full, part)
 
 
@@ -487,8 +545,15 @@ def run_problem(prob: Problem, config_dict: dict[str, Any]) -> dict[str, Any]:
     cfg = MatchConfig.from_dict(config_dict)
     result = _match(lp.full, lp.parts, cfg)
     t2 = time.perf_counter()
-    ev = evaluate_result(lp.full, lp.parts, result, lp.gts, gts_sym=lp.gts_sym,
-                         evaluator=evaluator_for(lp.full), rings=lp.rings)
+    ev = evaluate_result(
+        lp.full,
+        lp.parts,
+        result,
+        lp.gts,
+        gts_sym=lp.gts_sym,
+        evaluator=evaluator_for(lp.full),
+        rings=lp.rings,
+    )
     t3 = time.perf_counter()
     al = ev["all"]
     row = {
@@ -503,9 +568,20 @@ def run_problem(prob: Problem, config_dict: dict[str, Any]) -> dict[str, Any]:
         "n_points": al["n_points"],
         "n_unmatched": al["n_unmatched"],
         "parts": [
-            {k: r.get(k) for k in ("name", "mean_geodesic_error", "frac_below_0.05",
-                                   "frac_below_0.075", "iou", "n_points", "n_unmatched",
-                                   "symmetric_mean_geodesic_error") if k in r}
+            {
+                k: r.get(k)
+                for k in (
+                    "name",
+                    "mean_geodesic_error",
+                    "frac_below_0.05",
+                    "frac_below_0.075",
+                    "iou",
+                    "n_points",
+                    "n_unmatched",
+                    "symmetric_mean_geodesic_error",
+                )
+                if k in r
+            }
             for r in ev["parts"]
         ],
         "curve": al["curve"],
@@ -546,9 +622,12 @@ def _run_guarded(prob: Problem, config_dict: dict[str, Any]) -> dict[str, Any]:
         raise
     except Exception as exc:  # a benchmark keeps going when one problem fails
         log.debug("problem %s failed", prob.name, exc_info=True)
-        return {"name": prob.name, "failed": True,
-                "error": f"{type(exc).__name__}: {exc}",
-                "input_error": isinstance(exc, InputError)}
+        return {
+            "name": prob.name,
+            "failed": True,
+            "error": f"{type(exc).__name__}: {exc}",
+            "input_error": isinstance(exc, InputError),
+        }
 
 
 # --------------------------------------------------------------------------------------------
@@ -583,13 +662,18 @@ def summarize_rows(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "seconds_per_problem": _nanmean(r["seconds"] for r in rows),
         "thresholds": THRESHOLDS.tolist(),
     }
-    curves = [np.array([np.nan if c is None else c for c in r["curve"]], float)
-              for r in rows if r.get("curve")]
-    out["curve"] = (np.nanmean(np.vstack(curves), axis=0).tolist() if curves
-                    else [None] * len(THRESHOLDS))
+    curves = [
+        np.array([np.nan if c is None else c for c in r["curve"]], float)
+        for r in rows
+        if r.get("curve")
+    ]
+    out["curve"] = (
+        np.nanmean(np.vstack(curves), axis=0).tolist() if curves else [None] * len(THRESHOLDS)
+    )
     if rows and all(r.get("symmetric_mean_geodesic_error") is not None for r in rows):
         out["symmetric_mean_geodesic_error"] = _nanmean(
-            r["symmetric_mean_geodesic_error"] for r in rows)
+            r["symmetric_mean_geodesic_error"] for r in rows
+        )
     return out
 
 
@@ -650,8 +734,10 @@ def _load_done(pdir: Path, prob: Problem, fingerprint: dict[str, Any]) -> dict |
         return None
     if data.get("fingerprint") != fingerprint:
         raise InputError(
-            f, "was computed with another method, configuration or protocol than this run; "
-            "use another output folder (or delete it to recompute)")
+            f,
+            "was computed with another method, configuration or protocol than this run; "
+            "use another output folder (or delete it to recompute)",
+        )
     return data.get("row")
 
 
@@ -744,8 +830,11 @@ def run_bench(
         # Spawned workers inherit the environment at start: one BLAS/OpenMP thread each.
         saved_env = {v: os.environ.get(v) for v in _THREAD_VARS}
         os.environ.update({v: "1" for v in _THREAD_VARS})
-        ex = cf.ProcessPoolExecutor(max_workers=min(jobs, len(todo)), initializer=_worker_init,
-                                    mp_context=mp.get_context("spawn"))
+        ex = cf.ProcessPoolExecutor(
+            max_workers=min(jobs, len(todo)),
+            initializer=_worker_init,
+            mp_context=mp.get_context("spawn"),
+        )
         try:
             try:
                 futs = [ex.submit(_run_guarded, prob, cfg_dict) for prob in todo]
@@ -773,8 +862,15 @@ def run_bench(
         protocol=spec.protocol,
         command=command,
         root=str(spec.root),
-        selection=_jsonable({"subset": spec.subset, "classes": spec.classes,
-                             "limit": spec.limit, "per_class": spec.per_class, **spec.key()}),
+        selection=_jsonable(
+            {
+                "subset": spec.subset,
+                "classes": spec.classes,
+                "limit": spec.limit,
+                "per_class": spec.per_class,
+                **spec.key(),
+            }
+        ),
         config=cfg_dict,
         versions=package_versions(),
         jobs=int(jobs),

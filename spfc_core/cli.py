@@ -63,8 +63,15 @@ class _Progress:
         if not quiet:
             from tqdm import tqdm
 
-            self.bar = tqdm(total=None, desc=desc, unit="step", file=sys.stderr,
-                            dynamic_ncols=True, leave=False, mininterval=0.5)
+            self.bar = tqdm(
+                total=None,
+                desc=desc,
+                unit="step",
+                file=sys.stderr,
+                dynamic_ncols=True,
+                leave=False,
+                mininterval=0.5,
+            )
 
     def __call__(self, snap) -> None:
         if self.bar is None:
@@ -115,14 +122,20 @@ def _fmt(x, spec: str = ".4f") -> str:
 
 def _print_evaluation(evaluation: dict, timings: dict) -> None:
     for row in evaluation["parts"]:
-        print(f"  {row['name']}: mean geodesic error {_fmt(row['mean_geodesic_error'])}, "
-              f"<0.05: {_fmt(row['frac_below_0.05'], '.1%')}, "
-              f"<0.075: {_fmt(row['frac_below_0.075'], '.1%')}, IoU {_fmt(row['iou'], '.3f')}")
+        print(
+            f"  {row['name']}: mean geodesic error {_fmt(row['mean_geodesic_error'])}, "
+            f"<0.05: {_fmt(row['frac_below_0.05'], '.1%')}, "
+            f"<0.075: {_fmt(row['frac_below_0.075'], '.1%')}, IoU {_fmt(row['iou'], '.3f')}"
+        )
     al = evaluation["all"]
-    print(f"  all parts: mean geodesic error {_fmt(al['mean_geodesic_error'])}, "
-          f"mean IoU {_fmt(al['mean_iou'], '.3f')}")
-    print("  time: " + ", ".join(f"{k} {v:.2f} s" for k, v in timings.items()
-                                 if isinstance(v, int | float)))
+    print(
+        f"  all parts: mean geodesic error {_fmt(al['mean_geodesic_error'])}, "
+        f"mean IoU {_fmt(al['mean_iou'], '.3f')}"
+    )
+    print(
+        "  time: "
+        + ", ".join(f"{k} {v:.2f} s" for k, v in timings.items() if isinstance(v, int | float))
+    )
 
 
 def _cmd_match(args: argparse.Namespace) -> int:
@@ -140,8 +153,11 @@ def _cmd_match(args: argparse.Namespace) -> int:
     gts = None
     if args.gt:
         if len(args.gt) != len(parts):
-            raise InputError("--gt", f"got {len(args.gt)} ground-truth files for {len(parts)} "
-                             "parts; give one per part, in the same order")
+            raise InputError(
+                "--gt",
+                f"got {len(args.gt)} ground-truth files for {len(parts)} "
+                "parts; give one per part, in the same order",
+            )
         gts = [load_ground_truth(g, full, part) for g, part in zip(args.gt, parts, strict=True)]
     check_problem(full, parts)
     t1 = time.perf_counter()
@@ -151,16 +167,22 @@ def _cmd_match(args: argparse.Namespace) -> int:
     t3 = time.perf_counter()
     extra = {
         "command": shlex.join(["spfc", *(args.argv or [])]),
-        "inputs": {"full": str(args.full), "parts": [str(p) for p in args.parts],
-                   "gt": [str(g) for g in args.gt or []],
-                   "config": str(args.config) if args.config else None},
+        "inputs": {
+            "full": str(args.full),
+            "parts": [str(p) for p in args.parts],
+            "gt": [str(g) for g in args.gt or []],
+            "config": str(args.config) if args.config else None,
+        },
         "timings": {"load": t1 - t0, "match": t2 - t1, "evaluate": t3 - t2},
     }
-    files = export_result(args.output, full, parts, result, evaluation=evaluation,
-                          report_extra=extra)
+    files = export_result(
+        args.output, full, parts, result, evaluation=evaluation, report_extra=extra
+    )
     if not args.quiet:
-        print(f"wrote {len(parts)} maps, result.npz, segmentation.ply and report.json to "
-              f"{files['report'].parent}")
+        print(
+            f"wrote {len(parts)} maps, result.npz, segmentation.ply and report.json to "
+            f"{files['report'].parent}"
+        )
         if evaluation is not None:
             _print_evaluation(evaluation, {"match": t2 - t1, "total": time.perf_counter() - t0})
     return EXIT_OK
@@ -173,9 +195,11 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     problem = load_demo()
     cfg = _config_from_args(args)
-    print(f"demo: full {problem.full.n_vertices} vertices, {problem.n_parts} parts "
-          f"({', '.join(f'{p.name} {p.n_vertices}' for p in problem.parts)}); "
-          f"refine {cfg.refine.method}")
+    print(
+        f"demo: full {problem.full.n_vertices} vertices, {problem.n_parts} parts "
+        f"({', '.join(f'{p.name} {p.n_vertices}' for p in problem.parts)}); "
+        f"refine {cfg.refine.method}"
+    )
     t1 = time.perf_counter()
     result = _run_match(problem.full, problem.parts, cfg, args.quiet)
     t2 = time.perf_counter()
@@ -183,10 +207,17 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     t3 = time.perf_counter()
     _print_evaluation(evaluation, {"load": t1 - t0, "match": t2 - t1, "evaluate": t3 - t2})
     if args.output:
-        files = export_result(args.output, problem.full, problem.parts, result,
-                              evaluation=evaluation,
-                              report_extra={"command": "spfc demo", "timings": {
-                                  "load": t1 - t0, "match": t2 - t1, "evaluate": t3 - t2}})
+        files = export_result(
+            args.output,
+            problem.full,
+            problem.parts,
+            result,
+            evaluation=evaluation,
+            report_extra={
+                "command": "spfc demo",
+                "timings": {"load": t1 - t0, "match": t2 - t1, "evaluate": t3 - t2},
+            },
+        )
         print(f"  wrote {files['report'].parent}")
     return EXIT_OK
 
@@ -213,8 +244,9 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if not args.quiet:
         from tqdm import tqdm
 
-        bar = tqdm(desc=f"bench {args.protocol}", unit="problem", file=sys.stderr,
-                   dynamic_ncols=True)
+        bar = tqdm(
+            desc=f"bench {args.protocol}", unit="problem", file=sys.stderr, dynamic_ncols=True
+        )
 
     def progress(event: str, row: dict) -> None:
         if event == "failed":
@@ -222,30 +254,43 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         if bar is not None:
             bar.update(1)
             if event != "failed":
-                bar.set_postfix(last=row["name"][:30], err=_fmt(row["mean_geodesic_error"]),
-                                refresh=False)
+                bar.set_postfix(
+                    last=row["name"][:30], err=_fmt(row["mean_geodesic_error"]), refresh=False
+                )
 
     try:
-        summary = run_bench(spec, method=args.method, config=cfg, outdir=args.output,
-                            jobs=args.jobs, command=shlex.join(["spfc", *(args.argv or [])]),
-                            compare=args.compare or (), progress=progress)
+        summary = run_bench(
+            spec,
+            method=args.method,
+            config=cfg,
+            outdir=args.output,
+            jobs=args.jobs,
+            command=shlex.join(["spfc", *(args.argv or [])]),
+            compare=args.compare or (),
+            progress=progress,
+        )
     finally:
         if bar is not None:
             bar.close()
-    line = (f"{args.protocol} / {args.method} + {cfg.refine.method}: "
-            f"{summary['n_problems']} problems, mean geodesic error "
-            f"{_fmt(summary['mean_geodesic_error'])}, "
-            f"<0.05 {_fmt(summary['frac_below_0.05'], '.1%')}, "
-            f"<0.075 {_fmt(summary['frac_below_0.075'], '.1%')}, mean IoU "
-            f"{_fmt(summary['mean_iou'], '.3f')}, {_fmt(summary['seconds_per_problem'], '.1f')} s"
-            "/problem")
+    line = (
+        f"{args.protocol} / {args.method} + {cfg.refine.method}: "
+        f"{summary['n_problems']} problems, mean geodesic error "
+        f"{_fmt(summary['mean_geodesic_error'])}, "
+        f"<0.05 {_fmt(summary['frac_below_0.05'], '.1%')}, "
+        f"<0.075 {_fmt(summary['frac_below_0.075'], '.1%')}, mean IoU "
+        f"{_fmt(summary['mean_iou'], '.3f')}, {_fmt(summary['seconds_per_problem'], '.1f')} s"
+        "/problem"
+    )
     if "symmetric_mean_geodesic_error" in summary:
         line += f", symmetric error {_fmt(summary['symmetric_mean_geodesic_error'])}"
     print(line)
     print(f"wrote {Path(args.output) / 'summary.json'} and curve.png")
     if summary["n_failed"]:
-        print(f"spfc: {summary['n_failed']} problems failed (listed in summary.json); "
-              "a rerun retries them", file=sys.stderr)
+        print(
+            f"spfc: {summary['n_failed']} problems failed (listed in summary.json); "
+            "a rerun retries them",
+            file=sys.stderr,
+        )
         return EXIT_FAILED
     return EXIT_OK
 
@@ -257,15 +302,18 @@ def _cmd_make_multipart(args: argparse.Namespace) -> int:
     shape = load_mesh(args.shape)
     full = load_mesh(args.full)
     gt = load_ground_truth(args.gt, full, shape)
-    problem = make_multipart(shape, full, gt, m=args.parts, seed=args.seed,
-                             drop_piece=args.drop_piece, holes=args.holes)
+    problem = make_multipart(
+        shape, full, gt, m=args.parts, seed=args.seed, drop_piece=args.drop_piece, holes=args.holes
+    )
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
     for i, (part, pgt) in enumerate(zip(problem.parts, problem.gts, strict=True), start=1):
         _write_off(out / f"part_{i}.off", part.vertices, part.faces)
         write_map(out / f"part_{i}.map", full.to_file_index(pgt.vertex_map))
-        print(f"{out / f'part_{i}.off'}: {part.n_vertices} vertices, area "
-              f"{part.area / full.area:.1%} of full")
+        print(
+            f"{out / f'part_{i}.off'}: {part.n_vertices} vertices, area "
+            f"{part.area / full.area:.1%} of full"
+        )
     return EXIT_OK
 
 
@@ -276,6 +324,7 @@ def _write_off(path: Path, vertices: np.ndarray, faces: np.ndarray) -> None:
     lines += [f"{x:.9g} {y:.9g} {z:.9g}" for x, y, z in vertices]
     lines += [f"3 {a} {b} {c}" for a, b, c in faces]
     atomic_write_text(path, "\n".join(lines) + "\n")
+
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="spfc", description="SPFC multi-part shape matching")
@@ -294,8 +343,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("full", type=Path, help="full shape (OFF/PLY/OBJ/STL, optionally .gz)")
     p.add_argument("parts", nargs="+", type=Path, help="part meshes")
     p.add_argument("-o", "--output", required=True, type=Path, help="output folder")
-    p.add_argument("--gt", nargs="+", type=Path, default=None, metavar="FILE",
-                   help="ground truth per part (.map / .baryc_gt[.gz]), in part order")
+    p.add_argument(
+        "--gt",
+        nargs="+",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="ground truth per part (.map / .baryc_gt[.gz]), in part order",
+    )
     p.add_argument("--config", type=Path, default=None, help="MatchConfig as TOML or JSON")
     p.add_argument("--refine", choices=refine_choices, default=None)
     p.add_argument("--seed", type=int, default=None)
@@ -314,14 +369,19 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("bench", help="run a benchmark protocol (resumable, parallel)")
     p.add_argument("protocol", choices=PROTOCOLS)
-    p.add_argument("--root", type=Path, default=None,
-                   help="dataset folder (default: $SPFC_DATA) or, for pairs, the CSV file")
+    p.add_argument(
+        "--root",
+        type=Path,
+        default=None,
+        help="dataset folder (default: $SPFC_DATA) or, for pairs, the CSV file",
+    )
     p.add_argument("-o", "--output", required=True, type=Path)
     p.add_argument("--subset", choices=("cuts", "holes"), default="cuts")
     p.add_argument("--classes", nargs="+", default=None, help="SHREC'16 classes")
     p.add_argument("--limit", type=int, default=None, help="first N problems only")
-    p.add_argument("--per-class", type=int, default=None, help="at most N SHREC'16 partials "
-                   "per class")
+    p.add_argument(
+        "--per-class", type=int, default=None, help="at most N SHREC'16 partials per class"
+    )
     p.add_argument("--parts", type=int, default=3, help="pieces per multi-part problem")
     p.add_argument("--split-seed", type=int, default=0, help="seed of the multi-part split")
     p.add_argument("--holes", type=int, default=0, help="holes per piece (multi-part)")
@@ -330,8 +390,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", type=Path, default=None)
     p.add_argument("--seed", type=int, default=None, help="solver seed")
     p.add_argument("--jobs", type=int, default=1, help="worker processes")
-    p.add_argument("--compare", nargs="+", type=Path, default=None, metavar="SUMMARY",
-                   help="other summary.json files to draw in curve.png")
+    p.add_argument(
+        "--compare",
+        nargs="+",
+        type=Path,
+        default=None,
+        metavar="SUMMARY",
+        help="other summary.json files to draw in curve.png",
+    )
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=_cmd_bench)
 
@@ -353,8 +419,10 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)
     args.argv = argv
-    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
-                        format="%(levelname)s %(name)s: %(message)s")
+    logging.basicConfig(
+        level=logging.DEBUG if args.verbose else logging.WARNING,
+        format="%(levelname)s %(name)s: %(message)s",
+    )
     warnings.simplefilter("default", MeshWarning)
     warnings.formatwarning = lambda msg, cat, *a, **k: f"warning: {msg}\n"
     try:

@@ -54,6 +54,9 @@ class SolverConfig:
         Number of Laplacian eigenpairs of every shape.
     gamma1 : float
         Weight of the Hamiltonian part regulariser R_part (0 disables it: "no R_part").
+        Default 0: on shrec16-multipart (m = 3, cuts, 16 problems) γ1 = 1 gave mean IoU 0.793
+        against 0.827 without R_part (it hurts parts under ~10 % of the area; see
+        BENCHMARKS.md), so the term is opt-in until that is fixed.
     joint : bool
         Solve all parts jointly (partition of unity couples them). False = every part on its own
         (FSPM per part with its own localisation, the paper's baseline).
@@ -63,20 +66,53 @@ class SolverConfig:
         L-BFGS iterations per z-step.
     tol : float
         Stop when the total energy decreases by less than this (relative).
-    init : {"transport", "ones"}
-        Initial indicators: the part's indicator transported by the first Q-step's map
-        ("transport"), or η = 1 everywhere ("ones").
+    init : {"proposal", "transport", "ones"}
+        Initial indicators (never ground truth). ``"proposal"`` (default): descriptor-vote
+        region proposals (:mod:`spfc_core.proposals`: each part vertex votes for its
+        ``proposal_knn`` nearest full-shape descriptors, vote density heat-smoothed with
+        ``t = proposal_heat_t · area(part)``, competitive area-capped assignment with a null
+        label). ``"transport"``: η = 1, first Q-step, the part's constant function carried by
+        Φ_Y Q_i. ``"ones"``: η = 1 everywhere.
     seed : int
+    proposal_knn : int
+        Neighbours per part vertex in the descriptor vote.
+    proposal_heat_t : float
+        Heat-filter time of the vote density, in units of the part's area.
+    init_z : float
+        |z| of the binary initial indicators (η = 0.95 / 0.05 for 1.5).
+    q_maxiter_warm : int
+        MADMM outer iterations of the warm-started Q-steps after the first (0 = as the first).
+    final_q_step : bool
+        Run the Q-step after the last z-step (the returned Q_i then fits the returned η_i).
+    relocalise : bool
+        Before every z-step, re-initialise Z from the image of the current point maps
+        (heat-smoothed, same competitive assignment); PFM likewise restarts its v-step from
+        the indicator transported by the current map.
+    reloc_heat_t : float
+        Heat-filter time of the map-image density, in units of the part's area.
+    reloc_rings : int
+        The map's targets are restricted to the current region grown by this many rings.
+    reloc_blend : float
+        Weight of the descriptor-vote density mixed into the map-image density (0 = map only).
     """
 
     k: int = 90
-    gamma1: float = 1.0
+    gamma1: float = 0.0
     joint: bool = True
-    max_outer: int = 4
-    z_maxiter: int = 60
+    max_outer: int = 2
+    z_maxiter: int = 20
     tol: float = 1e-3
-    init: Literal["transport", "ones"] = "transport"
+    init: Literal["proposal", "transport", "ones"] = "proposal"
     seed: int = 0
+    proposal_knn: int = 3
+    proposal_heat_t: float = 0.01
+    init_z: float = 1.5
+    q_maxiter_warm: int = 30
+    final_q_step: bool = True
+    relocalise: bool = True
+    reloc_heat_t: float = 0.01
+    reloc_rings: int = 3
+    reloc_blend: float = 0.0
     descriptors: DescriptorConfig = field(default_factory=DescriptorConfig)
     data: DataTermConfig = field(default_factory=DataTermConfig)
     hamiltonian: HamiltonianConfig = field(default_factory=HamiltonianConfig)
@@ -108,10 +144,22 @@ class RefineConfig:
 
 @dataclass
 class MatchConfig:
-    """Everything :func:`spfc_core.pipeline.match` needs."""
+    """Everything :func:`spfc_core.pipeline.match` needs.
+
+    Attributes
+    ----------
+    solver : SolverConfig
+    refine : RefineConfig
+    blas_threads : int or None
+        BLAS threads during the run (None = leave the library default). One thread by default:
+        on a loaded 2-core machine a multi-threaded BLAS made the solver 4–6× slower
+        (david, 3 parts: 20 s with one thread vs 94 s), and it competes with the app's
+        rendering thread.
+    """
 
     solver: SolverConfig = field(default_factory=SolverConfig)
     refine: RefineConfig = field(default_factory=RefineConfig)
+    blas_threads: int | None = 1
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -134,7 +182,9 @@ class MatchConfig:
         try:
             data = json.loads(text) if p.suffix.lower() == ".json" else tomllib.loads(text)
         except (json.JSONDecodeError, tomllib.TOMLDecodeError) as exc:
-            raise InputError(p, f"invalid {p.suffix.lstrip('.').upper() or 'TOML'}: {exc}") from None
+            raise InputError(
+                p, f"invalid {p.suffix.lstrip('.').upper() or 'TOML'}: {exc}"
+            ) from None
         return cls.from_dict(data, str(p))
 
 
@@ -158,8 +208,9 @@ def _from_dict(cls: type, data: dict[str, Any], source: str, prefix: str = "") -
     for key, value in data.items():
         where = f"{prefix}{key}"
         if key not in names:
-            raise InputError(source, f"unknown config key {where!r}; expected one of "
-                             + ", ".join(sorted(names)))
+            raise InputError(
+                source, f"unknown config key {where!r}; expected one of " + ", ".join(sorted(names))
+            )
         if key in _NESTED and dataclasses.is_dataclass(_NESTED[key]):
             kwargs[key] = _from_dict(_NESTED[key], value, source, where + ".")
         else:

@@ -35,8 +35,9 @@ def demo_paths() -> tuple[Path, list[Path], list[Path]]:
     full = folder / "full.off"
     parts = sorted(folder.glob("part_*.off"))
     if not full.exists() or not parts:
-        raise InputError(folder, "demo files are missing; regenerate them with "
-                         "`python assets/make_demo.py`")
+        raise InputError(
+            folder, "demo files are missing; regenerate them with `python assets/make_demo.py`"
+        )
     return full, parts, [p.with_suffix(".map") for p in parts]
 
 

@@ -191,8 +191,11 @@ def map_in_file_indices(full: Shape, part: Shape, p2p: NDArray) -> NDArray[np.in
     """
     p2p = np.asarray(p2p, dtype=np.int64)
     if p2p.shape != (part.n_vertices,):
-        raise InputError(part.source, f"point map has shape {p2p.shape}, expected "
-                         f"({part.n_vertices},) for part {part.name!r}")
+        raise InputError(
+            part.source,
+            f"point map has shape {p2p.shape}, expected "
+            f"({part.n_vertices},) for part {part.name!r}",
+        )
     out = -np.ones(_file_rows(part), dtype=np.int64)
     out[part.vertex_ids] = full.to_file_index(p2p)
     return out
@@ -278,8 +281,17 @@ def write_segmentation_ply(
         "property int label\nproperty uchar red\nproperty uchar green\nproperty uchar blue\n"
         f"element face {full.n_faces}\nproperty list uchar int vertex_indices\nend_header\n"
     ).encode("ascii")
-    vdt = np.dtype([("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("label", "<i4"),
-                    ("red", "u1"), ("green", "u1"), ("blue", "u1")])
+    vdt = np.dtype(
+        [
+            ("x", "<f4"),
+            ("y", "<f4"),
+            ("z", "<f4"),
+            ("label", "<i4"),
+            ("red", "u1"),
+            ("green", "u1"),
+            ("blue", "u1"),
+        ]
+    )
     vert = np.empty(n, dtype=vdt)
     for j, c in enumerate("xyz"):
         vert[c] = full.vertices[:, j]
@@ -299,10 +311,22 @@ def write_segmentation_ply(
 
 
 _PLY_TYPES = {
-    "char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1",
-    "short": "i2", "int16": "i2", "ushort": "u2", "uint16": "u2",
-    "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
-    "float": "f4", "float32": "f4", "double": "f8", "float64": "f8",
+    "char": "i1",
+    "int8": "i1",
+    "uchar": "u1",
+    "uint8": "u1",
+    "short": "i2",
+    "int16": "i2",
+    "ushort": "u2",
+    "uint16": "u2",
+    "int": "i4",
+    "int32": "i4",
+    "uint": "u4",
+    "uint32": "u4",
+    "float": "f4",
+    "float32": "f4",
+    "double": "f8",
+    "float64": "f8",
 }
 
 
@@ -509,8 +533,11 @@ def evaluate_result(
     )
 
     if len(gts) != len(parts) or len(result.parts) != len(parts):
-        raise InputError("gt", f"got {len(gts)} ground truths for {len(parts)} parts "
-                         f"({len(result.parts)} in the result); give one per part, in order")
+        raise InputError(
+            "gt",
+            f"got {len(gts)} ground truths for {len(parts)} parts "
+            f"({len(result.parts)} in the result); give one per part, in order",
+        )
     ev = evaluator if evaluator is not None else GeodesicEvaluator(full)
     if ev.full is not full and ev.full.n_vertices != full.n_vertices:
         raise InputError("evaluator", "was built on another full shape")
@@ -519,16 +546,29 @@ def evaluate_result(
         vm = _vertex_map(gt)
         src = getattr(gt, "source", f"ground truth {i + 1}")
         if vm.shape != (part.n_vertices,):
-            raise InputError(src, f"has {vm.size} rows but part {part.name!r} has "
-                             f"{part.n_vertices} vertices")
+            raise InputError(
+                src, f"has {vm.size} rows but part {part.name!r} has {part.n_vertices} vertices"
+            )
         if vm.size and vm.max() >= full.n_vertices:
-            raise InputError(src, f"index {int(vm.max())} outside the full shape's "
-                             f"{full.n_vertices} vertices")
+            raise InputError(
+                src, f"index {int(vm.max())} outside the full shape's {full.n_vertices} vertices"
+            )
         err = ev.errors(pres.p2p, vm)
         s = summarize_errors(err)
-        row = {"name": part.name, **{k: s[k] for k in (
-            "mean_geodesic_error", "frac_below_0.05", "frac_below_0.075", "n_points",
-            "n_unmatched", "curve")}}
+        row = {
+            "name": part.name,
+            **{
+                k: s[k]
+                for k in (
+                    "mean_geodesic_error",
+                    "frac_below_0.05",
+                    "frac_below_0.075",
+                    "n_points",
+                    "n_unmatched",
+                    "curve",
+                )
+            },
+        }
         row["iou"] = indicator_iou(full, pres.eta, gt_region(full, vm, rings=rings))
         sym = None if gts_sym is None else gts_sym[i]
         if sym is not None:
@@ -540,12 +580,22 @@ def evaluate_result(
         all_err.append(err)
     pooled = summarize_errors(np.concatenate(all_err) if all_err else np.zeros(0))
     ious = np.array([r["iou"] for r in rows], dtype=float)
-    out_all = {k: pooled[k] for k in ("mean_geodesic_error", "frac_below_0.05",
-                                      "frac_below_0.075", "n_points", "n_unmatched", "curve")}
+    out_all = {
+        k: pooled[k]
+        for k in (
+            "mean_geodesic_error",
+            "frac_below_0.05",
+            "frac_below_0.075",
+            "n_points",
+            "n_unmatched",
+            "curve",
+        )
+    }
     out_all["mean_iou"] = float(np.nanmean(ious)) if np.isfinite(ious).any() else float("nan")
     if all_sym and len(all_sym) == len(rows):
-        out_all["symmetric_mean_geodesic_error"] = summarize_errors(
-            np.concatenate(all_sym))["mean_geodesic_error"]
+        out_all["symmetric_mean_geodesic_error"] = summarize_errors(np.concatenate(all_sym))[
+            "mean_geodesic_error"
+        ]
     return {"parts": rows, "all": out_all, "thresholds": THRESHOLDS.tolist()}
 
 
@@ -597,8 +647,11 @@ def read_result(path: str | Path) -> dict[str, Any]:
         m = len(data["part_names"])
         out: dict[str, Any] = {
             "part_names": [str(s) for s in data["part_names"]],
-            "eta": data["eta"], "r": data["r"], "labels": data["labels"],
-            "scale": float(data["scale"]), "full_vertex_ids": data["full_vertex_ids"],
+            "eta": data["eta"],
+            "r": data["r"],
+            "labels": data["labels"],
+            "scale": float(data["scale"]),
+            "full_vertex_ids": data["full_vertex_ids"],
         }
         for key in ("p2p", "p2p_solver", "C", "Q", "part_vertex_ids"):
             out[key] = [data[f"{key}_{i}"] for i in range(1, m + 1)]
@@ -664,15 +717,22 @@ def export_result(
     """
     out = Path(outdir)
     if len(parts) != len(result.parts):
-        raise InputError("parts", f"{len(parts)} parts given but the result has "
-                         f"{len(result.parts)}")
+        raise InputError(
+            "parts", f"{len(parts)} parts given but the result has {len(result.parts)}"
+        )
     for part, pr in zip(parts, result.parts, strict=True):
         if np.shape(pr.p2p) != (part.n_vertices,):
-            raise InputError(part.source, f"result map has {np.size(pr.p2p)} entries but part "
-                             f"{part.name!r} has {part.n_vertices} vertices")
+            raise InputError(
+                part.source,
+                f"result map has {np.size(pr.p2p)} entries but part "
+                f"{part.name!r} has {part.n_vertices} vertices",
+            )
     if np.shape(result.labels) != (full.n_vertices,):
-        raise InputError(full.source, f"result labels have shape {np.shape(result.labels)} "
-                         f"but the full shape has {full.n_vertices} vertices")
+        raise InputError(
+            full.source,
+            f"result labels have shape {np.shape(result.labels)} "
+            f"but the full shape has {full.n_vertices} vertices",
+        )
     if out.exists() and not out.is_dir():
         raise InputError(out, "exists and is not a folder")
     if gts is not None and evaluation is None:
@@ -683,8 +743,13 @@ def export_result(
         "spfc_report": 1,
         "full": {"name": full.name, "file": full.source, "vertices": full.n_vertices},
         "parts": [
-            {"name": p.name, "file": p.source, "vertices": p.n_vertices, "map": f"{s}.map",
-             "rank": int(pr.r)}
+            {
+                "name": p.name,
+                "file": p.source,
+                "vertices": p.n_vertices,
+                "map": f"{s}.map",
+                "rank": int(pr.r),
+            }
             for p, s, pr in zip(parts, stems, result.parts, strict=True)
         ],
         "parameters": result.config.to_dict(),

@@ -94,8 +94,10 @@ def load_mesh(path: str | Path, name: str | None = None) -> Shape:
     ext, _ = mesh_format(p)
     if ext not in SUPPORTED_SUFFIXES:
         raise MeshError(
-            p, f"unsupported mesh format {ext or '(none)'!r}; expected one of "
-            + ", ".join(SUPPORTED_SUFFIXES) + " (optionally .gz)"
+            p,
+            f"unsupported mesh format {ext or '(none)'!r}; expected one of "
+            + ", ".join(SUPPORTED_SUFFIXES)
+            + " (optionally .gz)",
         )
     data = read_bytes(p)
     if not data.strip():
@@ -180,7 +182,9 @@ def _parse_face_lines(flines: list[str], path: Path) -> list | NDArray:
             cnt = int(toks[0])
             ids = [int(t) for t in toks[1 : 1 + cnt]]
         except (ValueError, IndexError):
-            raise MeshError(path, f"face {i} is not a list of integer indices: {ln[:60]!r}") from None
+            raise MeshError(
+                path, f"face {i} is not a list of integer indices: {ln[:60]!r}"
+            ) from None
         if len(ids) != cnt:
             raise MeshError(path, f"face {i} announces {cnt} indices but has {len(ids)}")
         faces.append(ids)
@@ -199,7 +203,8 @@ def _parse_with_trimesh(data: bytes, ext: str, path: Path) -> tuple[FloatArray, 
             force="mesh",
         )
     except Exception as exc:  # trimesh raises many types for garbage input
-        raise MeshError(path, f"cannot parse {ext[1:].upper()} file ({type(exc).__name__}: {exc})")
+        msg = f"cannot parse {ext[1:].upper()} file ({type(exc).__name__}: {exc})"
+        raise MeshError(path, msg) from None
     verts = np.asarray(getattr(loaded, "vertices", np.zeros((0, 3))), dtype=np.float64)
     faces = np.asarray(getattr(loaded, "faces", np.zeros((0, 3))), dtype=np.int64)
     if verts.size == 0 or faces.size == 0:
@@ -251,8 +256,9 @@ def validate_arrays(
     bad = ~np.isfinite(verts).all(axis=1)
     if bad.any():
         first = np.flatnonzero(bad)[:5].tolist()
-        raise MeshError(source, f"{int(bad.sum())} vertices have NaN or inf coordinates "
-                        f"(first: {first})")
+        raise MeshError(
+            source, f"{int(bad.sum())} vertices have NaN or inf coordinates (first: {first})"
+        )
     faces = _triangulate(faces, source)
     if len(faces) == 0:
         raise MeshError(source, "mesh has no faces")
@@ -266,7 +272,9 @@ def validate_arrays(
         )
     # Degenerate (repeated index or zero area) faces.
     rep = (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 0] == faces[:, 2])
-    cross = np.cross(verts[faces[:, 1]] - verts[faces[:, 0]], verts[faces[:, 2]] - verts[faces[:, 0]])
+    cross = np.cross(
+        verts[faces[:, 1]] - verts[faces[:, 0]], verts[faces[:, 2]] - verts[faces[:, 0]]
+    )
     dbl_area = np.linalg.norm(cross, axis=1)
     scale = max(float(np.ptp(verts, axis=0).max()), 1e-300)
     zero = rep | (dbl_area <= 1e-14 * scale * scale)
@@ -278,8 +286,9 @@ def validate_arrays(
     # Duplicate faces (same vertex set, any orientation).
     key = np.sort(faces, axis=1)
     flat = (key[:, 0] * nv + key[:, 1]) * nv + key[:, 2]  # exact for nv < 2**21
-    _, first = np.unique(flat if nv < 2**21 else key, axis=0 if nv >= 2**21 else None,
-                         return_index=True)
+    _, first = np.unique(
+        flat if nv < 2**21 else key, axis=0 if nv >= 2**21 else None, return_index=True
+    )
     if len(first) < len(faces):
         _warn(source, f"dropped {len(faces) - len(first)} duplicate faces")
         faces = faces[np.sort(first)]
@@ -374,13 +383,18 @@ class Shape:
 
     @classmethod
     def from_arrays(
-        cls, vertices: NDArray, faces: NDArray | list, name: str = "shape", source: str = "<array>",
+        cls,
+        vertices: NDArray,
+        faces: NDArray | list,
+        name: str = "shape",
+        source: str = "<array>",
         warn_topology: bool = True,
     ) -> Shape:
         """Validate raw arrays (see :func:`validate_arrays`) and build a Shape."""
         verts, tris, ids = validate_arrays(vertices, faces, source)
-        shape = cls(verts, tris, name=name, source=source, vertex_ids=ids,
-                    n_source_vertices=len(vertices))
+        shape = cls(
+            verts, tris, name=name, source=source, vertex_ids=ids, n_source_vertices=len(vertices)
+        )
         if warn_topology:
             shape._warn_topology()
         return shape
@@ -388,17 +402,29 @@ class Shape:
     def _warn_topology(self) -> None:
         n_nm = int(self.nonmanifold_edges.shape[0])
         if n_nm:
-            _warn(self.source, f"{n_nm} non-manifold edges (shared by more than 2 faces); "
-                  "operators are still defined")
+            _warn(
+                self.source,
+                f"{n_nm} non-manifold edges (shared by more than 2 faces); "
+                "operators are still defined",
+            )
         if self.n_components > 1:
             sizes = np.bincount(self.component_labels)
-            _warn(self.source, f"{self.n_components} connected components "
-                  f"(vertex counts {sorted(sizes.tolist(), reverse=True)[:6]})")
+            _warn(
+                self.source,
+                f"{self.n_components} connected components "
+                f"(vertex counts {sorted(sizes.tolist(), reverse=True)[:6]})",
+            )
 
     def scaled(self, factor: float, name: str | None = None) -> Shape:
         """A copy with vertices multiplied by ``factor`` (areas scale by ``factor**2``)."""
-        return Shape(self.vertices * factor, self.faces, name or self.name, self.source,
-                     self.vertex_ids, self.n_source_vertices)
+        return Shape(
+            self.vertices * factor,
+            self.faces,
+            name or self.name,
+            self.source,
+            self.vertex_ids,
+            self.n_source_vertices,
+        )
 
     def submesh(self, vertex_mask: NDArray, name: str | None = None) -> tuple[Shape, IntArray]:
         """Sub-mesh of the faces whose three vertices are all in ``vertex_mask``.
@@ -478,8 +504,11 @@ class Shape:
     @cached_property
     def mass(self) -> FloatArray:
         """(n,) lumped mass: one third of the area of the incident faces."""
-        m = np.bincount(self.faces.ravel(), weights=np.repeat(self.face_areas / 3.0, 3),
-                        minlength=self.n_vertices)
+        m = np.bincount(
+            self.faces.ravel(),
+            weights=np.repeat(self.face_areas / 3.0, 3),
+            minlength=self.n_vertices,
+        )
         return m
 
     @cached_property
@@ -541,8 +570,10 @@ class Shape:
         if len(be) == 0:
             return []
         nb = self.n_vertices
-        adj = sp.coo_matrix((np.ones(len(be) * 2), (np.r_[be[:, 0], be[:, 1]],
-                            np.r_[be[:, 1], be[:, 0]])), shape=(nb, nb)).tocsr()
+        adj = sp.coo_matrix(
+            (np.ones(len(be) * 2), (np.r_[be[:, 0], be[:, 1]], np.r_[be[:, 1], be[:, 0]])),
+            shape=(nb, nb),
+        ).tocsr()
         visited_edge: set[tuple[int, int]] = set()
         loops = []
         for a, b in be:
@@ -573,8 +604,9 @@ class Shape:
         """(n, n) symmetric 0/1 vertex adjacency."""
         e = self.edges
         n = self.n_vertices
-        a = sp.coo_matrix((np.ones(2 * len(e)), (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])),
-                          shape=(n, n))
+        a = sp.coo_matrix(
+            (np.ones(2 * len(e)), (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])), shape=(n, n)
+        )
         return a.tocsr()
 
     @cached_property
@@ -639,8 +671,9 @@ class Shape:
         else:
             idx = self.interior_vertices
         check_k(k, self.n_vertices if idx is None else len(idx), self.source, kind)
-        evals, evecs = laplacian_eigenpairs(self.stiffness, self.mass, k, subset=idx,
-                                            ref_area=self.area)
+        evals, evecs = laplacian_eigenpairs(
+            self.stiffness, self.mass, k, subset=idx, ref_area=self.area
+        )
         self._eig_cache[kind] = (evals, evecs)
         return evals, evecs
 

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
+from threadpoolctl import threadpool_limits
 
 from .config import MatchConfig
 from .errors import InputError
@@ -110,8 +111,11 @@ def check_problem(full: Shape, parts: list[Shape]) -> None:
             )
     total = sum(p.area for p in parts)
     if total > 1.5 * full.area:
-        raise InputError("parts", f"the parts' total area ({total:.4g}) exceeds the full shape's "
-                         f"({full.area:.4g}) by more than 50 %: parts must not overlap")
+        raise InputError(
+            "parts",
+            f"the parts' total area ({total:.4g}) exceeds the full shape's "
+            f"({full.area:.4g}) by more than 50 %: parts must not overlap",
+        )
 
 
 def match(
@@ -147,9 +151,10 @@ def match(
     check_problem(full, parts)
     reporter = Reporter(callback, cancel)
     t0 = time.perf_counter()
-    state = solve(full, parts, config.solver, reporter)
-    t1 = time.perf_counter()
-    p2p = refine(state, config.refine, reporter)
+    with threadpool_limits(limits=config.blas_threads, user_api="blas"):
+        state = solve(full, parts, config.solver, reporter)
+        t1 = time.perf_counter()
+        p2p = refine(state, config.refine, reporter)
     t2 = time.perf_counter()
     results = [
         PartResult(
@@ -174,8 +179,13 @@ def match(
         config=config,
         scale=state.scale,
     )
-    reporter.emit("done", outer=len(state.energy_history), eta=result.etas.copy(),
-                  p2p=[x.copy() for x in p2p], message="finished")
+    reporter.emit(
+        "done",
+        outer=len(state.energy_history),
+        eta=result.etas.copy(),
+        p2p=[x.copy() for x in p2p],
+        message="finished",
+    )
     return result
 
 

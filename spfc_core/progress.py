@@ -78,8 +78,9 @@ class Reporter:
         Checked by :meth:`check`.
     """
 
-    def __init__(self, callback: Callable[[Snapshot], Any] | None = None,
-                 cancel: CancelLike = None):
+    def __init__(
+        self, callback: Callable[[Snapshot], Any] | None = None, cancel: CancelLike = None
+    ):
         self._callback = callback
         self._cancel = as_cancel_fn(cancel)
         self._t0 = time.perf_counter()

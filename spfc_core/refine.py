@@ -24,8 +24,14 @@ def target_region(state: SolverState, i: int, rings: int) -> NDArray | None:
     return mask if mask.sum() >= 3 else None
 
 
-def icp_refine(evecs_part: NDArray, evecs_full: NDArray, Q: NDArray, iters: int,
-               target_mask: NDArray | None, reporter: Reporter) -> NDArray:
+def icp_refine(
+    evecs_part: NDArray,
+    evecs_full: NDArray,
+    Q: NDArray,
+    iters: int,
+    target_mask: NDArray | None,
+    reporter: Reporter,
+) -> NDArray:
     """ICP in the solver's bases (orthogonal Procrustes, as in PFM/FSPM).
 
     Part rows ``Φ_X[p, :r]`` are mapped by ``Dᵀ`` (r × k, orthonormal rows, initialised from
@@ -52,7 +58,9 @@ def icp_refine(evecs_part: NDArray, evecs_full: NDArray, Q: NDArray, iters: int,
     return p2p if targets is None else targets[p2p]
 
 
-def refine(state: SolverState, cfg: RefineConfig, reporter: Reporter | None = None) -> list[NDArray]:
+def refine(
+    state: SolverState, cfg: RefineConfig, reporter: Reporter | None = None
+) -> list[NDArray]:
     """Refine every part's point map.
 
     Parameters
@@ -71,8 +79,9 @@ def refine(state: SolverState, cfg: RefineConfig, reporter: Reporter | None = No
     if cfg.method == "none":
         return maps
     if cfg.method not in ("regzoomout", "zoomout", "icp"):
-        raise InputError("refine.method", f"unknown method {cfg.method!r}; use regzoomout, "
-                         "zoomout, icp or none")
+        raise InputError(
+            "refine.method", f"unknown method {cfg.method!r}; use regzoomout, zoomout, icp or none"
+        )
     k = state.evecs_full.shape[1]
     zcfg = dataclasses.replace(
         cfg.zoomout, method="regularized" if cfg.method == "regzoomout" else "knn"
@@ -80,25 +89,45 @@ def refine(state: SolverState, cfg: RefineConfig, reporter: Reporter | None = No
     for i, part in enumerate(state.parts):
         mask = target_region(state, i, cfg.grow_rings) if cfg.non_colliding else None
         if cfg.method == "icp":
-            maps[i] = icp_refine(state.evecs_parts[i], state.evecs_full, state.Q[i],
-                                 cfg.icp_iters, mask, reporter)
-            reporter.emit("zoomout", outer=i + 1, p2p=[m.copy() for m in maps],
-                          message=f"ICP part {i + 1}/{len(state.parts)}")
+            maps[i] = icp_refine(
+                state.evecs_parts[i], state.evecs_full, state.Q[i], cfg.icp_iters, mask, reporter
+            )
+            reporter.emit(
+                "zoomout",
+                outer=i + 1,
+                p2p=[m.copy() for m in maps],
+                message=f"ICP part {i + 1}/{len(state.parts)}",
+            )
             continue
 
         def cb(info: dict, i: int = i) -> None:
             maps[i] = info["p2p"]
-            reporter.emit("zoomout", outer=int(info["step"]), inner=i + 1,
-                          k_part=int(info["k_part"]), k_full=int(info["k_full"]),
-                          p2p=[m.copy() for m in maps],
-                          message=f"ZoomOut part {i + 1}/{len(state.parts)}: step "
-                                  f"{int(info['step']) + 1}/{int(info['n_steps'])} "
-                                  f"({int(info['k_part'])}×{int(info['k_full'])}, "
-                                  f"{info['method']})")
+            reporter.emit(
+                "zoomout",
+                outer=int(info["step"]),
+                inner=i + 1,
+                k_part=int(info["k_part"]),
+                k_full=int(info["k_full"]),
+                p2p=[m.copy() for m in maps],
+                message=f"ZoomOut part {i + 1}/{len(state.parts)}: step "
+                f"{int(info['step']) + 1}/{int(info['n_steps'])} "
+                f"({int(info['k_part'])}×{int(info['k_full'])}, "
+                f"{info['method']})",
+            )
 
-        res = zoomout(state.evecs_parts[i], part.mass, state.evecs_full, state.full.mass,
-                      init_p2p=state.p2p[i], r=state.r[i], k=k, config=zcfg,
-                      target_mask=mask, callback=cb, cancel=reporter.cancelled,
-                      evals_part=state.evals_parts[i])
+        res = zoomout(
+            state.evecs_parts[i],
+            part.mass,
+            state.evecs_full,
+            state.full.mass,
+            init_p2p=state.p2p[i],
+            r=state.r[i],
+            k=k,
+            config=zcfg,
+            target_mask=mask,
+            callback=cb,
+            cancel=reporter.cancelled,
+            evals_part=state.evals_parts[i],
+        )
         maps[i] = res.p2p
     return maps

@@ -3,6 +3,27 @@ and a joint z-step over all parts' indicators (data term, Hamiltonian part regul
 Mumford–Shah, partition of unity and area penalties; L-BFGS with analytic gradients).
 
 Indicators live on the full shape: η(z_i) = ½(tanh z_i + 1), row 0 = null segment X'_0.
+
+Schedule (defaults, :class:`~spfc_core.config.SolverConfig`)
+-------------------------------------------------------------
+1. Initial indicators without ground truth: descriptor-vote region proposals
+   (:mod:`spfc_core.proposals`; ``init="proposal"``), binary ±``init_z``.
+2. First Q-step (MADMM, full budget) on the proposal.
+3. ``max_outer`` times: re-localise (the image of each part's current nearest-neighbour map,
+   restricted to its region grown by 3 rings, heat-smoothed, competitive area-capped
+   assignment — the sharp version of PFM's "restart the v-step from the transported
+   indicator"), then the joint z-step (L-BFGS-B, ``z_maxiter``), then a warm-started Q-step
+   with ``q_maxiter_warm`` MADMM iterations.
+
+Why (measured on SHREC'16 cuts m = 3, 8 classes × 2 shapes + the demo; IoU of {η > 0.5}):
+the transported constant function (old default) gave demo IoU ≈ 0.70 and the z-step did not
+move the labels (0 % of the vertices changed label in 30 L-BFGS iterations from a binary
+start: the Mumford–Shah term is a barrier at η = ½ and the data-term gradient is weak).
+Descriptor votes alone: mean IoU 0.79 (knn = 3; 0.35 with knn = 1, 0.72 with knn = 10;
+SHOT radius 0.025 / 0.035 / 0.08 of sqrt(area): 0.72 / 0.76 / 0.77 vs 0.79 at 0.05).
+Re-localising from the point map lifted the hard subset (demo, michael, dog 2, cat 1,
+victoria 2) from 0.63 to 0.68 and the demo from 0.69 to 0.88. Mixing the descriptor-vote
+density into the map density (``reloc_blend`` 0.5) was worse (0.66 on the same subset).
 """
 
 from __future__ import annotations
@@ -58,6 +79,8 @@ class SolverState:
     p2p : list of (n_i,) int64 ndarray
         Nearest-neighbour point maps in the new bases.
     Z : (m + 1, n) ndarray
+    Z_init : (m + 1, n) ndarray
+        Indicators the first z-step started from.
     etas : (m + 1, n) ndarray
     energy_history : list of dict
     timings : dict
@@ -78,6 +101,8 @@ class SolverState:
     etas: NDArray | None = None
     energy_history: list[dict] = field(default_factory=list)
     timings: dict = field(default_factory=dict)
+    Z_init: NDArray | None = None
+    proposal_scores: NDArray | None = None
 
 
 def eta_of(z: NDArray) -> NDArray:
@@ -91,9 +116,14 @@ def z_of(eta: NDArray) -> NDArray:
     return np.clip(np.arctanh(2.0 * e - 1.0), -Z_MAX, Z_MAX)
 
 
-def compute_descriptors(full: Shape, parts: list[Shape], cfg: DescriptorConfig,
-                        evals_full: NDArray, evecs_full: NDArray,
-                        eig_parts: list[tuple[NDArray, NDArray]]) -> tuple[NDArray, list[NDArray]]:
+def compute_descriptors(
+    full: Shape,
+    parts: list[Shape],
+    cfg: DescriptorConfig,
+    evals_full: NDArray,
+    evecs_full: NDArray,
+    eig_parts: list[tuple[NDArray, NDArray]],
+) -> tuple[NDArray, list[NDArray]]:
     """Descriptors of the full shape and the parts (same radius / energies for all).
 
     Returns
@@ -163,6 +193,60 @@ class ZStep:
         return total, grad.ravel()
 
 
+def _masks_to_Z(masks: NDArray, z0: float) -> NDArray:
+    """(m, n) part masks → Z (m + 1, n) with ±z0, row 0 = null (covered by no part)."""
+    null = ~masks.any(axis=0)
+    onehot = np.vstack([null[None], masks])
+    return np.where(onehot, z0, -z0).astype(np.float64)
+
+
+def proposal_Z(state: SolverState, G: NDArray, F: list[NDArray], cfg: SolverConfig) -> NDArray:
+    """Initial Z from descriptor-vote region proposals (:mod:`spfc_core.proposals`)."""
+    from .proposals import propose_regions
+
+    masks, scores = propose_regions(
+        state.full,
+        state.parts,
+        G,
+        F,
+        state.evals_full,
+        state.evecs_full,
+        knn=cfg.proposal_knn,
+        heat_t=cfg.proposal_heat_t,
+        joint=cfg.joint,
+    )
+    state.proposal_scores = scores
+    return _masks_to_Z(masks, cfg.init_z)
+
+
+def relocalised_Z(state: SolverState, cfg: SolverConfig) -> NDArray:
+    """Z from the image of the current point maps (PFM re-initialises its v-step from the
+    indicator transported by the current map; this is the sharp, point-map version): every
+    part's nearest-neighbour map into its current region grown by ``reloc_rings``, its
+    heat-smoothed image density, then the same competitive assignment as the proposals."""
+    from .proposals import map_density, regions_from_scores
+
+    full = state.full
+    scores = []
+    for i, part in enumerate(state.parts):
+        region = full.grow(state.etas[i + 1] > 0.5, cfg.reloc_rings)
+        if region.sum() < 3:
+            region = None
+        p2p = pointmap_from_q(
+            state.Q[i], state.evecs_parts[i], state.evecs_full, state.r[i], target_mask=region
+        )
+        scores.append(
+            map_density(full, part, p2p, state.evals_full, state.evecs_full, cfg.reloc_heat_t)
+        )
+    scores = np.array(scores)
+    if cfg.reloc_blend > 0 and state.proposal_scores is not None:
+        scores = (1.0 - cfg.reloc_blend) * scores + cfg.reloc_blend * state.proposal_scores
+    masks = regions_from_scores(
+        scores, np.array([p.area for p in state.parts]), full.mass, joint=cfg.joint
+    )
+    return _masks_to_Z(masks, cfg.init_z)
+
+
 def _initial_Z(state: SolverState, A: list[NDArray], init: str) -> NDArray:
     """Initial indicators (see :class:`~spfc_core.config.SolverConfig.init`)."""
     n = state.full.n_vertices
@@ -187,22 +271,43 @@ def _q_step(state: SolverState, A, G, cfg: SolverConfig, reporter: Reporter, out
 
         def cb(info: dict, i: int = i) -> None:
             kind = "MADMM" if info.get("stage") == "q_outer" else "CG"
-            reporter.emit("q-step", outer=outer, inner=int(info.get("iteration", 0)),
-                          energies={f"q{i + 1}": float(info.get("energy", np.nan))},
-                          message=f"Q-step part {i + 1}/{len(state.parts)} ({kind})")
+            reporter.emit(
+                "q-step",
+                outer=outer,
+                inner=int(info.get("iteration", 0)),
+                energies={f"q{i + 1}": float(info.get("energy", np.nan))},
+                message=f"Q-step part {i + 1}/{len(state.parts)} ({kind})",
+            )
 
-        sol = solve_q(A[i], B, state.evals_full, state.r[i], cfg.data, Q0=state.Q[i],
-                      callback=cb, cancel=reporter.cancelled)
+        sol = solve_q(
+            A[i],
+            B,
+            state.evals_full,
+            state.r[i],
+            cfg.data,
+            Q0=state.Q[i],
+            callback=cb,
+            cancel=reporter.cancelled,
+        )
         state.Q[i] = sol.Q
         total += sol.energy
     return total
 
 
-def _z_step(state: SolverState, A, G, cfg: SolverConfig, regularizers, segmentation,
-            reporter: Reporter, outer: int) -> dict:
+def _z_step(
+    state: SolverState,
+    A,
+    G,
+    cfg: SolverConfig,
+    regularizers,
+    segmentation,
+    reporter: Reporter,
+    outer: int,
+) -> dict:
     data_terms = [
-        EtaDataTerm(state.Q[i], A[i], state.evecs_full, state.full.mass, G, state.r[i],
-                    cfg.data.alpha)
+        EtaDataTerm(
+            state.Q[i], A[i], state.evecs_full, state.full.mass, G, state.r[i], cfg.data.alpha
+        )
         for i in range(len(state.parts))
     ]
     objective = ZStep(data_terms, regularizers, segmentation, cfg.gamma1, reporter)
@@ -211,20 +316,46 @@ def _z_step(state: SolverState, A, G, cfg: SolverConfig, regularizers, segmentat
     def cb(xk: NDArray) -> None:
         it[0] += 1
         eta = eta_of(xk.reshape(state.Z.shape)).astype(np.float32)
-        reporter.emit("z-step", outer=outer, inner=it[0], energies=dict(objective.last_terms),
-                      eta=eta, message=f"z-step {it[0]}")
+        reporter.emit(
+            "z-step",
+            outer=outer,
+            inner=it[0],
+            energies=dict(objective.last_terms),
+            eta=eta,
+            message=f"z-step {it[0]}",
+        )
 
     bounds = [(-Z_MAX, Z_MAX)] * state.Z.size
-    res = so.minimize(objective, state.Z.ravel(), jac=True, method="L-BFGS-B", bounds=bounds,
-                      callback=cb, options={"maxiter": cfg.z_maxiter, "maxcor": 10})
+    res = so.minimize(
+        objective,
+        state.Z.ravel(),
+        jac=True,
+        method="L-BFGS-B",
+        bounds=bounds,
+        callback=cb,
+        options={"maxiter": cfg.z_maxiter, "maxcor": 10},
+    )
     state.Z = res.x.reshape(state.Z.shape)
     state.etas = eta_of(state.Z)
     objective(res.x)  # refresh last_terms at the accepted point
-    return dict(objective.last_terms)
+    out = dict(objective.last_terms)
+    out.update(z_iterations=float(res.nit), z_evaluations=float(objective.n_evals))
+    log.debug(
+        "z-step %d: %d iterations, %d evaluations, %s",
+        outer,
+        res.nit,
+        objective.n_evals,
+        res.message,
+    )
+    return out
 
 
-def solve(full: Shape, parts: list[Shape], cfg: SolverConfig | None = None,
-          reporter: Reporter | None = None) -> SolverState:
+def solve(
+    full: Shape,
+    parts: list[Shape],
+    cfg: SolverConfig | None = None,
+    reporter: Reporter | None = None,
+) -> SolverState:
     """Run Algorithm 1.
 
     Parameters
@@ -254,15 +385,21 @@ def solve(full: Shape, parts: list[Shape], cfg: SolverConfig | None = None,
     for p in parts_n:
         reporter.check()
         eig_parts.append(p.eigenpairs(k))
-    state = SolverState(full_n, parts_n, scale, evals_full, evecs_full,
-                        [e for e, _ in eig_parts], [v for _, v in eig_parts],
-                        [estimate_rank(e, evals_full) for e, _ in eig_parts])
+    state = SolverState(
+        full_n,
+        parts_n,
+        scale,
+        evals_full,
+        evecs_full,
+        [e for e, _ in eig_parts],
+        [v for _, v in eig_parts],
+        [estimate_rank(e, evals_full) for e, _ in eig_parts],
+    )
     reporter.emit("setup", message="descriptors")
     G, F = compute_descriptors(full_n, parts_n, cfg.descriptors, evals_full, evecs_full, eig_parts)
     A = [part_coefficients(state.evecs_parts[i], p.mass, F[i]) for i, p in enumerate(parts_n)]
     reporter.emit("setup", message="part regulariser")
-    regularizers = (PartRegularizerSet(full_n, parts_n, cfg.hamiltonian)
-                    if cfg.gamma1 > 0 else None)
+    regularizers = PartRegularizerSet(full_n, parts_n, cfg.hamiltonian) if cfg.gamma1 > 0 else None
     seg_cfg = cfg.segmentation
     if not cfg.joint:
         import dataclasses
@@ -271,38 +408,90 @@ def solve(full: Shape, parts: list[Shape], cfg: SolverConfig | None = None,
     segmentation = SegmentationTerms(full_n, np.array([p.area for p in parts_n]), seg_cfg)
     state.timings["setup"] = time.perf_counter() - t0
 
-    # Algorithm 1: η = 1, Q = [I_r; 0], first Q-step, then alternate.
+    # Algorithm 1. Initial indicators without ground truth (cfg.init):
+    #   "proposal"  descriptor-vote regions (competitive, null label), then the first Q-step
+    #               on those indicators;
+    #   "transport" η = 1, first Q-step, then the part's indicator transported by Φ_Y Q_i;
+    #   "ones"      η = 1, first Q-step, z-step from η = 1.
     n = full_n.n_vertices
     state.Q = [np.eye(k, r) for r in state.r]
-    state.etas = np.ones((len(parts_n) + 1, n))
-    state.Z = z_of(state.etas)
     t1 = time.perf_counter()
-    q_energy = _q_step(state, A, G, cfg, reporter, outer=0)
-    state.Z = _initial_Z(state, A, cfg.init)
-    state.etas = eta_of(state.Z)
-    reporter.emit("solver", outer=0, eta=state.etas.astype(np.float32),
-                  energies={"q": q_energy}, message="initialised")
+    if cfg.init == "proposal":
+        reporter.emit("setup", message="region proposals")
+        state.Z = proposal_Z(state, G, F, cfg)
+        state.etas = eta_of(state.Z)
+        state.timings["proposal"] = time.perf_counter() - t1
+        q_energy = _q_step(state, A, G, cfg, reporter, outer=0)
+    else:
+        state.etas = np.ones((len(parts_n) + 1, n))
+        state.Z = z_of(state.etas)
+        q_energy = _q_step(state, A, G, cfg, reporter, outer=0)
+        state.Z = _initial_Z(state, A, cfg.init)
+        state.etas = eta_of(state.Z)
+    state.timings["q_step"] = state.timings.get("q_step", 0.0) + (time.perf_counter() - t1)
+    state.Z_init = state.Z.copy()
+    reporter.emit(
+        "solver",
+        outer=0,
+        eta=state.etas.astype(np.float32),
+        energies={"q": q_energy},
+        message="initialised",
+    )
     prev = np.inf
+    warm_cfg = cfg
+    if cfg.q_maxiter_warm > 0:
+        import dataclasses
+
+        warm_cfg = dataclasses.replace(
+            cfg,
+            data=dataclasses.replace(
+                cfg.data,
+                max_outer=cfg.q_maxiter_warm,
+                min_outer=min(cfg.data.min_outer, cfg.q_maxiter_warm),
+            ),
+        )
     for outer in range(1, cfg.max_outer + 1):
+        tz = time.perf_counter()
+        if cfg.relocalise:
+            state.Z = relocalised_Z(state, cfg)
+            state.etas = eta_of(state.Z)
         terms = _z_step(state, A, G, cfg, regularizers, segmentation, reporter, outer)
-        q_energy = _q_step(state, A, G, cfg, reporter, outer)
+        tq = time.perf_counter()
+        state.timings["z_step"] = state.timings.get("z_step", 0.0) + (tq - tz)
+        if outer == cfg.max_outer and not cfg.final_q_step:
+            q_energy = float("nan")
+        else:
+            q_energy = _q_step(state, A, G, warm_cfg, reporter, outer)
+        state.timings["q_step"] += time.perf_counter() - tq
         terms["q"] = q_energy
-        total = terms["z_total"] - terms["data"] + q_energy
+        total = (
+            terms["z_total"]
+            - terms["data"]
+            + (q_energy if np.isfinite(q_energy) else terms["data"])
+        )
         terms["total"] = total
         state.energy_history.append(terms)
-        reporter.emit("solver", outer=outer, eta=state.etas.astype(np.float32),
-                      energies=dict(terms), message=f"outer iteration {outer}/{cfg.max_outer}")
+        reporter.emit(
+            "solver",
+            outer=outer,
+            eta=state.etas.astype(np.float32),
+            energies=dict(terms),
+            message=f"outer iteration {outer}/{cfg.max_outer}",
+        )
         if np.isfinite(prev) and prev - total < cfg.tol * max(abs(prev), 1e-12):
             break
         prev = total
     state.timings["solver_loop"] = time.perf_counter() - t1
 
-    for i, p in enumerate(parts_n):
+    for i in range(len(parts_n)):
         region = full_n.grow(state.etas[i + 1] > 0.5, 3)
         if region.sum() < 3:
             region = None
-        state.p2p.append(pointmap_from_q(state.Q[i], state.evecs_parts[i], evecs_full,
-                                         state.r[i], target_mask=region))
+        state.p2p.append(
+            pointmap_from_q(
+                state.Q[i], state.evecs_parts[i], evecs_full, state.r[i], target_mask=region
+            )
+        )
         state.C.append(functional_map_from_q(state.Q[i]))
     return state
 

@@ -83,20 +83,44 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("full", nargs="?", metavar="FULL", help="full shape mesh file")
     parser.add_argument("parts", nargs="*", metavar="PART", help="part mesh files")
-    parser.add_argument("--demo", action="store_true",
-                        help="load the bundled demo problem (with its ground truth)")
-    parser.add_argument("--gt", nargs="+", metavar="GT", default=[],
-                        help="ground truth per part (.map, .baryc_gt; paired by file name)")
-    parser.add_argument("--config", metavar="FILE", type=Path,
-                        help="MatchConfig file (TOML or JSON) for the fields the panel lacks")
-    parser.add_argument("--auto-match", action="store_true",
-                        help="run Match at start; --screenshot and --quit wait for its end")
-    parser.add_argument("--show", choices=SHOW_MODES, default=None,
-                        help="display mode after --auto-match (default: the final frame)")
-    parser.add_argument("--screenshot", metavar="PATH", type=Path,
-                        help="save a PNG of the window after the first render (or the match)")
-    parser.add_argument("--quit", action="store_true",
-                        help="exit after showing the window (and writing --screenshot)")
+    parser.add_argument(
+        "--demo", action="store_true", help="load the bundled demo problem (with its ground truth)"
+    )
+    parser.add_argument(
+        "--gt",
+        nargs="+",
+        metavar="GT",
+        default=[],
+        help="ground truth per part (.map, .baryc_gt; paired by file name)",
+    )
+    parser.add_argument(
+        "--config",
+        metavar="FILE",
+        type=Path,
+        help="MatchConfig file (TOML or JSON) for the fields the panel lacks",
+    )
+    parser.add_argument(
+        "--auto-match",
+        action="store_true",
+        help="run Match at start; --screenshot and --quit wait for its end",
+    )
+    parser.add_argument(
+        "--show",
+        choices=SHOW_MODES,
+        default=None,
+        help="display mode after --auto-match (default: the final frame)",
+    )
+    parser.add_argument(
+        "--screenshot",
+        metavar="PATH",
+        type=Path,
+        help="save a PNG of the window after the first render (or the match)",
+    )
+    parser.add_argument(
+        "--quit",
+        action="store_true",
+        help="exit after showing the window (and writing --screenshot)",
+    )
     return parser
 
 
@@ -119,8 +143,10 @@ def _display_problem() -> str | None:
         return None
     if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
         return None
-    return ("no display (DISPLAY is not set); run under a desktop session or "
-            'e.g. xvfb-run -a -s "-screen 0 1600x1200x24" spfc-gui ...')
+    return (
+        "no display (DISPLAY is not set); run under a desktop session or "
+        'e.g. xvfb-run -a -s "-screen 0 1600x1200x24" spfc-gui ...'
+    )
 
 
 def _wait_exposed(window, timeout_s: float = 10.0) -> None:
@@ -226,8 +252,9 @@ def _load_gt(window, args: argparse.Namespace) -> bool:
     ok = window.load_ground_truth(args.gt)
     del window.show_error
     if not ok:
-        print(f"spfc-gui: {messages[0] if messages else 'cannot load ground truth'}",
-              file=sys.stderr)
+        print(
+            f"spfc-gui: {messages[0] if messages else 'cannot load ground truth'}", file=sys.stderr
+        )
     return ok
 
 
@@ -235,8 +262,7 @@ def _auto_match(app, window, args: argparse.Namespace) -> int:
     """Run Match, wait for its end, then screenshot (and quit); exit code 1 if it failed."""
     state = {"code": EXIT_OK}
     if args.quit:  # no one is there to close a dialog: print instead
-        window.show_error = lambda title, msg: print(f"spfc-gui: {title}: {msg}",
-                                                     file=sys.stderr)
+        window.show_error = lambda title, msg: print(f"spfc-gui: {title}: {msg}", file=sys.stderr)
 
     def ended(outcome: str) -> None:
         if outcome != "finished":

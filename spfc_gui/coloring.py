@@ -38,8 +38,9 @@ def solid(n: int, color: str) -> NDArray[np.uint8]:
 
 def part_palette(m: int) -> NDArray[np.float32]:
     """``(m + 1, 3)`` float32 colours in [0, 1]: row 0 null grey, row i part i's colour."""
-    rows = [palette.hex_to_rgb(NULL_COLOR)] + [palette.hex_to_rgb(palette.part_color(i))
-                                               for i in range(m)]
+    rows = [palette.hex_to_rgb(NULL_COLOR)] + [
+        palette.hex_to_rgb(palette.part_color(i)) for i in range(m)
+    ]
     return np.asarray(rows, dtype=np.float32)
 
 

@@ -121,12 +121,18 @@ class Display:
         """Colour or texture of the full shape, pulled back to each part by its map."""
         if self.transfer == "texture":
             uv = self.uv_full
-            self._put(self.full_view, "tex-full",
-                      lambda: self.full_view.show_texture(uv, self.texture, False))
+            self._put(
+                self.full_view,
+                "tex-full",
+                lambda: self.full_view.show_texture(uv, self.texture, False),
+            )
             for view, m in zip(self.part_views, p2p, strict=False):
                 uv_part = coloring.pull_back(uv, m, np.zeros(2, np.float32))
-                self._put(view, ("tex", key),
-                          lambda v=view, t=uv_part: v.show_texture(t, self.texture, False))
+                self._put(
+                    view,
+                    ("tex", key),
+                    lambda v=view, t=uv_part: v.show_texture(t, self.texture, False),
+                )
             return
         rgb = self._rgb_full
         grey = coloring.rgb_u8(coloring.UNMATCHED_COLOR)
@@ -155,8 +161,11 @@ class Display:
         gts = [evaluation[i].gt_mask for i in idx]
         only = idx.index(self.only_part) if self.only_part in idx else None
         rgb = _confusion_in_part_colours(preds, gts, idx, only)
-        self._put(self.full_view, ("tpfpfn", only, id(evaluation)),
-                  lambda: self.full_view.show_colors(rgb, False))
+        self._put(
+            self.full_view,
+            ("tpfpfn", only, id(evaluation)),
+            lambda: self.full_view.show_colors(rgb, False),
+        )
         self.full_view.set_details("TP (part colour) · FP red · FN blue")
         for view in self.part_views:
             self._plain(view)

@@ -55,8 +55,10 @@ def pair_ground_truth(gt_paths: Sequence[str | Path], part_sources: Sequence[str
         elif len(gt_paths) == len(part_sources):
             out.append(i)
         else:
-            raise ValueError(f"{p}: no part is named {s!r}; name ground-truth files after their "
-                             "parts (part_1.off ↔ part_1.map) or give one file per part")
+            raise ValueError(
+                f"{p}: no part is named {s!r}; name ground-truth files after their "
+                "parts (part_1.off ↔ part_1.map) or give one file per part"
+            )
     return out
 
 
@@ -81,13 +83,20 @@ def recent_problems(settings: QSettings) -> list[dict]:
     return [i for i in items if isinstance(i, dict) and isinstance(i.get("full"), str)]
 
 
-def add_recent(settings: QSettings, full: str, parts: Sequence[str],
-               gts: Sequence[str | None] = ()) -> None:
+def add_recent(
+    settings: QSettings, full: str, parts: Sequence[str], gts: Sequence[str | None] = ()
+) -> None:
     """Put a problem at the top of the recent list (deduplicated, at most :data:`MAX_RECENT`)."""
-    entry = {"full": str(full), "parts": [str(p) for p in parts],
-             "gts": [None if g is None else str(g) for g in gts]}
-    items = [i for i in recent_problems(settings)
-             if (i.get("full"), i.get("parts")) != (entry["full"], entry["parts"])]
+    entry = {
+        "full": str(full),
+        "parts": [str(p) for p in parts],
+        "gts": [None if g is None else str(g) for g in gts],
+    }
+    items = [
+        i
+        for i in recent_problems(settings)
+        if (i.get("full"), i.get("parts")) != (entry["full"], entry["parts"])
+    ]
     settings.setValue("recent/problems", json.dumps([entry, *items][:MAX_RECENT]))
 
 

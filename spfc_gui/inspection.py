@@ -70,8 +70,9 @@ class ErrorCurve(FigureCanvasQTAgg):
         self.axes = self.figure.add_subplot(111)
         self.set_curves(np.zeros(0), [], [])
 
-    def set_curves(self, thresholds: np.ndarray, names: Sequence[str],
-                   curves: Sequence[np.ndarray | None]) -> None:
+    def set_curves(
+        self, thresholds: np.ndarray, names: Sequence[str], curves: Sequence[np.ndarray | None]
+    ) -> None:
         """Draw one curve per part in its colour (``None`` entries are skipped) and the mean."""
         ax = self.axes
         ax.clear()

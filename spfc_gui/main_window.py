@@ -58,8 +58,11 @@ GT_FILTER = "Ground truth (*.map *.baryc_gt *.baryc_gt_sym *.gz);;All files (*)"
 LIVE_INTERVAL_MS = 50
 """Live η display refresh: at most 20 frames per second (fewer when frames are slow)."""
 CLOSE_WAIT_MS = 10_000
-OVERLAY_TEXT = {"timeline": "Timeline (η / transfer)", "tpfpfn": "TP / FP / FN",
-                "error": "Geodesic error"}
+OVERLAY_TEXT = {
+    "timeline": "Timeline (η / transfer)",
+    "tpfpfn": "TP / FP / FN",
+    "error": "Geodesic error",
+}
 
 
 class MainWindow(QMainWindow):
@@ -92,9 +95,13 @@ class MainWindow(QMainWindow):
     run_cancelled = Signal()
     run_ended = Signal(str)
 
-    def __init__(self, model: ProblemModel | None = None, parent: QWidget | None = None,
-                 settings: QSettings | None = None,
-                 base_config: MatchConfig | None = None) -> None:
+    def __init__(
+        self,
+        model: ProblemModel | None = None,
+        parent: QWidget | None = None,
+        settings: QSettings | None = None,
+        base_config: MatchConfig | None = None,
+    ) -> None:
         super().__init__(parent)
         self.model = model if model is not None else ProblemModel(self)
         self.settings = settings if settings is not None else make_settings()
@@ -180,15 +187,18 @@ class MainWindow(QMainWindow):
         layout.addWidget(self.iou_table, stretch=2)
         layout.addWidget(self.error_curve, stretch=3)
         layout.addWidget(self.legend)
-        self.inspection_dock = self._dock("Inspection (ground truth)", box,
-                                          Qt.DockWidgetArea.RightDockWidgetArea)
+        self.inspection_dock = self._dock(
+            "Inspection (ground truth)", box, Qt.DockWidgetArea.RightDockWidgetArea
+        )
 
     def _dock(self, title: str, widget: QWidget, area) -> QDockWidget:
         dock = QDockWidget(title, self)
         dock.setObjectName(title)
         dock.setWidget(widget)
-        dock.setFeatures(QDockWidget.DockWidgetFeature.DockWidgetMovable
-                         | QDockWidget.DockWidgetFeature.DockWidgetFloatable)
+        dock.setFeatures(
+            QDockWidget.DockWidgetFeature.DockWidgetMovable
+            | QDockWidget.DockWidgetFeature.DockWidgetFloatable
+        )
         self.addDockWidget(area, dock)
         return dock
 
@@ -221,20 +231,28 @@ class MainWindow(QMainWindow):
 
     def _build_menus(self) -> None:
         file_menu = self.menuBar().addMenu("&File")
-        self.action_open_full = self._action("&Open full shape…", self._ask_open_full,
-                                             QKeySequence.StandardKey.Open)
+        self.action_open_full = self._action(
+            "&Open full shape…", self._ask_open_full, QKeySequence.StandardKey.Open
+        )
         self.action_add_parts = self._action("&Add parts…", self._ask_add_parts, "Ctrl+Shift+O")
         self.action_load_gt = self._action("Load &ground truth…", self._ask_load_gt, "Ctrl+G")
         self.action_open_demo = self._action("Open &demo", self.open_demo)
         self.recent_menu = file_menu.addMenu("&Recent problems")
         self.recent_menu.aboutToShow.connect(self._fill_recent_menu)
         self.action_export = self._action("&Export correspondences…", self._ask_export, "Ctrl+E")
-        self.action_save_screenshot = self._action("Save &screenshot…", self._ask_screenshot,
-                                                   "Ctrl+Shift+S")
+        self.action_save_screenshot = self._action(
+            "Save &screenshot…", self._ask_screenshot, "Ctrl+Shift+S"
+        )
         self.action_quit = self._action("&Quit", self.close, QKeySequence.StandardKey.Quit)
-        file_menu.insertActions(self.recent_menu.menuAction(), [
-            self.action_open_full, self.action_add_parts, self.action_load_gt,
-            self.action_open_demo])
+        file_menu.insertActions(
+            self.recent_menu.menuAction(),
+            [
+                self.action_open_full,
+                self.action_add_parts,
+                self.action_load_gt,
+                self.action_open_demo,
+            ],
+        )
         file_menu.addSeparator()
         file_menu.addActions([self.action_export, self.action_save_screenshot])
         file_menu.addSeparator()
@@ -272,11 +290,13 @@ class MainWindow(QMainWindow):
         self.model.result_changed.connect(self._on_result_changed)
 
     def _disconnect_model(self) -> None:
-        for signal, slot in ((self.model.full_changed, self._on_full_changed),
-                             (self.model.parts_changed, self._on_parts_changed),
-                             (self.model.changed, self._update_status),
-                             (self.model.gts_changed, self._update_inspection),
-                             (self.model.result_changed, self._on_result_changed)):
+        for signal, slot in (
+            (self.model.full_changed, self._on_full_changed),
+            (self.model.parts_changed, self._on_parts_changed),
+            (self.model.changed, self._update_status),
+            (self.model.gts_changed, self._update_inspection),
+            (self.model.result_changed, self._on_result_changed),
+        ):
             signal.disconnect(slot)
 
     def _show_model(self) -> None:
@@ -326,7 +346,8 @@ class MainWindow(QMainWindow):
         evaluated = any(e is not None for e in evaluation)
         self.inspection_dock.setEnabled(has_gt)
         self.inspection_dock.setWindowTitle(
-            "Inspection" + ("" if has_gt else ": load ground truth to compare"))
+            "Inspection" + ("" if has_gt else ": load ground truth to compare")
+        )
         for key in ("tpfpfn", "error"):
             item = self.overlay_box.model().item(self.overlay_box.findData(key))
             item.setEnabled(evaluated)
@@ -361,8 +382,9 @@ class MainWindow(QMainWindow):
         self._remember_problem()
         return True
 
-    def open_problem(self, full: str | Path, parts: Sequence[str | Path],
-                     gts: Sequence[str | Path | None] = ()) -> bool:
+    def open_problem(
+        self, full: str | Path, parts: Sequence[str | Path], gts: Sequence[str | Path | None] = ()
+    ) -> bool:
         """Load a full shape, its parts and optional ground truth (all or nothing)."""
         if self._refuse_while_running():
             return False
@@ -439,8 +461,9 @@ class MainWindow(QMainWindow):
         full, parts = self.model.full, self.model.parts
         if full is None or not parts or not Path(full.source).is_file():
             return
-        gts = [self._gt_paths.get(i) if g is not None else None
-               for i, g in enumerate(self.model.gts)]
+        gts = [
+            self._gt_paths.get(i) if g is not None else None for i, g in enumerate(self.model.gts)
+        ]
         files.add_recent(self.settings, full.source, [p.source for p in parts], gts)
 
     def _fill_recent_menu(self) -> None:
@@ -450,8 +473,11 @@ class MainWindow(QMainWindow):
             self.recent_menu.addAction("(none)").setEnabled(False)
         for entry in entries:
             action = self.recent_menu.addAction(files.recent_label(entry))
-            action.triggered.connect(lambda _c=False, e=entry: self.open_problem(
-                e["full"], e.get("parts", []), e.get("gts", [])))
+            action.triggered.connect(
+                lambda _c=False, e=entry: self.open_problem(
+                    e["full"], e.get("parts", []), e.get("gts", [])
+                )
+            )
 
     def show_error(self, title: str, message: str) -> None:
         """Show a modal error box (tests monkeypatch ``QMessageBox.critical``)."""
@@ -468,8 +494,9 @@ class MainWindow(QMainWindow):
             self.add_parts(paths)
 
     def _ask_load_gt(self) -> None:
-        paths, _ = QFileDialog.getOpenFileNames(self, "Load ground truth (one file per part)",
-                                                self._last_dir, GT_FILTER)
+        paths, _ = QFileDialog.getOpenFileNames(
+            self, "Load ground truth (one file per part)", self._last_dir, GT_FILTER
+        )
         if paths:
             self.load_ground_truth(paths)
 
@@ -556,8 +583,13 @@ class MainWindow(QMainWindow):
         self.action_match.setEnabled(not running)
         self.cancel_button.setEnabled(running)
         self.params.setEnabled(not running)
-        for a in (self.action_open_full, self.action_add_parts, self.action_load_gt,
-                  self.action_open_demo, self.action_export):
+        for a in (
+            self.action_open_full,
+            self.action_add_parts,
+            self.action_load_gt,
+            self.action_open_demo,
+            self.action_export,
+        ):
             a.setEnabled(not running)
         self.timeline.set_enabled(not running and len(self.history) > 0)
         if running:
@@ -608,7 +640,9 @@ class MainWindow(QMainWindow):
         self.statusBar().showMessage(
             f"Match finished in {t.get('total', float('nan')):.1f} s "
             f"(solver {t.get('solver', float('nan')):.1f} s, "
-            f"refinement {t.get('refine', float('nan')):.1f} s)", 20000)
+            f"refinement {t.get('refine', float('nan')):.1f} s)",
+            20000,
+        )
         self.progress.setValue(1000)
         self.progress.setFormat("done")
         self.stage_label.setText(f"finished in {t.get('total', float('nan')):.1f} s")
@@ -727,8 +761,11 @@ class MainWindow(QMainWindow):
             target = int(result.parts[part].p2p[vertex])
             info["full_vertex"] = target if target >= 0 else None
             self.full_view.mark_vertex(info["full_vertex"], palette.part_color(part))
-            text = (f"{name} vertex {vertex} → full vertex {target}" if target >= 0
-                    else f"{name} vertex {vertex}: no match")
+            text = (
+                f"{name} vertex {vertex} → full vertex {target}"
+                if target >= 0
+                else f"{name} vertex {vertex}: no match"
+            )
         else:
             self.full_view.mark_vertex(None)
             text = f"{name} vertex {vertex} (run Match to see its correspondence)"
@@ -752,8 +789,11 @@ class MainWindow(QMainWindow):
             v.mark_vertex(pv_ if i == part else None, "#ffffff")
         seg = info["segment"]
         seg_name = "null segment" if seg == 0 else f"segment of {self.model.parts[seg - 1].name}"
-        match = (f"matched by {self.model.parts[part].name} vertex {pv_}" if part is not None
-                 else "no part vertex matches")
+        match = (
+            f"matched by {self.model.parts[part].name} vertex {pv_}"
+            if part is not None
+            else "no part vertex matches"
+        )
         self.last_pick = info
         self.statusBar().showMessage(f"full vertex {vertex}: {seg_name}; {match}", 15000)
         return info
@@ -810,9 +850,9 @@ class MainWindow(QMainWindow):
         return files.atomic_write(path, write)
 
     def _ask_screenshot(self) -> None:
-        path, _ = QFileDialog.getSaveFileName(self, "Save screenshot",
-                                              str(Path(self._last_dir) / "spfc.png"),
-                                              "PNG images (*.png)")
+        path, _ = QFileDialog.getSaveFileName(
+            self, "Save screenshot", str(Path(self._last_dir) / "spfc.png"), "PNG images (*.png)"
+        )
         if not path:
             return
         try:
@@ -836,14 +876,27 @@ class MainWindow(QMainWindow):
             self.show_error("Cannot export", f"the exporter is not available ({exc})")
             return None
         parts, gts = list(self.model.parts), list(self.model.gts)
-        gts_arg = [g if g is not None else np.full(p.n_vertices, -1, np.int64)
-                   for g, p in zip(gts, parts, strict=True)] if self.model.report else None
+        gts_arg = (
+            [
+                g if g is not None else np.full(p.n_vertices, -1, np.int64)
+                for g, p in zip(gts, parts, strict=True)
+            ]
+            if self.model.report
+            else None
+        )
         colors = (coloring.part_palette(len(parts)) * 255).round().astype(np.uint8)
         QApplication.setOverrideCursor(Qt.CursorShape.WaitCursor)
         try:  # export_result is atomic: a failure leaves outdir as it was
-            written = export_result(outdir, full, parts, result, gts=gts_arg,
-                                    evaluation=self.model.report, colors=colors,
-                                    report_extra={"command": "spfc-gui export"})
+            written = export_result(
+                outdir,
+                full,
+                parts,
+                result,
+                gts=gts_arg,
+                evaluation=self.model.report,
+                colors=colors,
+                report_extra={"command": "spfc-gui export"},
+            )
         except (SPFCError, OSError, ValueError) as exc:
             self.show_error("Export failed", f"{outdir}: {exc}")
             return None
@@ -854,8 +907,9 @@ class MainWindow(QMainWindow):
         return written
 
     def _ask_export(self) -> None:
-        outdir = QFileDialog.getExistingDirectory(self, "Export correspondences to folder",
-                                                  self._last_dir)
+        outdir = QFileDialog.getExistingDirectory(
+            self, "Export correspondences to folder", self._last_dir
+        )
         if outdir:
             self.export_correspondences(outdir)
 
@@ -881,8 +935,10 @@ class MainWindow(QMainWindow):
         self.worker.cancel()
         self.hide()  # the wait is normally < 0.2 s; if the solver is slow, do not look frozen
         while not self.thread.wait(CLOSE_WAIT_MS):
-            log.warning("the match worker did not stop %d s after cancel; still waiting",
-                        CLOSE_WAIT_MS // 1000)
+            log.warning(
+                "the match worker did not stop %d s after cancel; still waiting",
+                CLOSE_WAIT_MS // 1000,
+            )
 
     def closeEvent(self, event: QCloseEvent) -> None:  # noqa: N802 (Qt name)
         """Cancel a run and wait for it, then close the plotters."""
@@ -932,8 +988,9 @@ def _progress_fraction(snap: Snapshot, cfg: MatchConfig | None) -> float:
     return 0.7
 
 
-def _nearest_match(vertices: np.ndarray, p2p: Sequence[np.ndarray],
-                   vertex: int) -> tuple[int | None, int | None]:
+def _nearest_match(
+    vertices: np.ndarray, p2p: Sequence[np.ndarray], vertex: int
+) -> tuple[int | None, int | None]:
     """Part and part vertex whose match is closest (in 3D) to full ``vertex``."""
     best = (np.inf, None, None)
     target = vertices[vertex]
@@ -954,9 +1011,14 @@ def _swatch(color: str, text: str) -> str:
 
 def _legend_tpfpfn() -> str:
     c = coloring.TP_FP_FN_COLORS
-    return " &nbsp; ".join([_swatch(palette.part_color(0), "TP (part colour)"),
-                            _swatch(c["FP"], "FP"), _swatch(c["FN"], "FN"),
-                            _swatch(c["TN"], "TN")])
+    return " &nbsp; ".join(
+        [
+            _swatch(palette.part_color(0), "TP (part colour)"),
+            _swatch(c["FP"], "FP"),
+            _swatch(c["FN"], "FN"),
+            _swatch(c["TN"], "TN"),
+        ]
+    )
 
 
 def _legend_error() -> str:
@@ -965,6 +1027,12 @@ def _legend_error() -> str:
 
     cm = colormaps["inferno"]
     cells = "".join(
-        f'<span style="color:#{int(255*r):02x}{int(255*g):02x}{int(255*b):02x}">&#9608;</span>'
-        for r, g, b, _ in (cm(s) for s in stops))
+        f'<span style="color:#{_hex_rgb(r, g, b)}">&#9608;</span>'
+        for r, g, b, _ in (cm(s) for s in stops)
+    )
     return f"geodesic error: 0 {cells} ≥ {coloring.ERROR_VMAX:g} &nbsp; (grey: no ground truth)"
+
+
+def _hex_rgb(r: float, g: float, b: float) -> str:
+    """``rrggbb`` hex digits of an RGB colour with components in [0, 1]."""
+    return f"{int(255 * r):02x}{int(255 * g):02x}{int(255 * b):02x}"

@@ -150,8 +150,13 @@ class ProblemModel(QObject):
         self._gts[index] = gt
         self.gts_changed.emit()
 
-    def set_result(self, result: MatchResult | None, evaluation: Sequence = (),
-                   thresholds: np.ndarray | None = None, report: dict | None = None) -> None:
+    def set_result(
+        self,
+        result: MatchResult | None,
+        evaluation: Sequence = (),
+        thresholds: np.ndarray | None = None,
+        report: dict | None = None,
+    ) -> None:
         """Store a run's result and its evaluation (``None`` entries for parts without GT).
 
         ``report`` is :func:`spfc_core.export.evaluate_result`, reused by the export.

@@ -68,17 +68,48 @@ class Param:
 
 PARAMS: tuple[Param, ...] = (
     Param("solver.k", "k (eigenpairs)", "int", 10, 500, 10, tip="Laplacian eigenpairs per shape"),
-    Param("solver.hamiltonian.tau_factor", "τ factor", "float", 0.1, 100, 0.5, 2,
-          "Hamiltonian step height τ = factor · λ_ref"),
+    Param(
+        "solver.hamiltonian.tau_factor",
+        "τ factor",
+        "float",
+        0.1,
+        100,
+        0.5,
+        2,
+        "Hamiltonian step height τ = factor · λ_ref",
+    ),
     Param("solver.data.alpha", "α (data)", "float", 0, 100, 0.01, 4, "Weight of the data term"),
-    Param("solver.gamma1", "γ₁ (R_part)", "float", 0, 1000, 0.1, 3,
-          "Weight of the Hamiltonian part regulariser (0 disables it)"),
-    Param("solver.segmentation.ms_weight", "γ₂ (Mumford–Shah)", "float", 0, 1000, 0.1, 3,
-          "Weight of the Mumford–Shah segmentation term"),
+    Param(
+        "solver.gamma1",
+        "γ₁ (R_part)",
+        "float",
+        0,
+        1000,
+        0.1,
+        3,
+        "Weight of the Hamiltonian part regulariser (0 disables it)",
+    ),
+    Param(
+        "solver.segmentation.ms_weight",
+        "γ₂ (Mumford–Shah)",
+        "float",
+        0,
+        1000,
+        0.1,
+        3,
+        "Weight of the Mumford–Shah segmentation term",
+    ),
     Param("solver.max_outer", "Iterations", "int", 1, 100, 1, tip="Outer iterations of Alg. 1"),
     Param("refine.zoomout.k0", "ZoomOut start", "int", 2, 500, 1, tip="Initial part size"),
-    Param("refine.zoomout.k_end", "ZoomOut end", "int_or_auto", 0, 500, 1,
-          tip="Final part size (auto = estimated rank r)"),
+    Param(
+        "refine.zoomout.k_end",
+        "ZoomOut end",
+        "int_or_auto",
+        0,
+        500,
+        1,
+        tip="Final part size (auto = estimated rank r)",
+    ),
     Param("refine.method", "Refinement", "choice", tip="Point-map refinement method"),
 )
 
@@ -124,8 +155,13 @@ class ParametersPanel(QWidget):
 
     changed = Signal()
 
-    def __init__(self, settings: QSettings, base: MatchConfig | None = None,
-                 use_stored: bool = True, parent: QWidget | None = None) -> None:
+    def __init__(
+        self,
+        settings: QSettings,
+        base: MatchConfig | None = None,
+        use_stored: bool = True,
+        parent: QWidget | None = None,
+    ) -> None:
         super().__init__(parent)
         self._settings = settings
         self._base = base if base is not None else MatchConfig()

@@ -80,8 +80,7 @@ class ShapeView(QFrame):
         self.title = QLabel(self)
         self.title.setTextFormat(Qt.TextFormat.RichText)
         # MSAA costs about 4x per frame on software GL; one headlight instead of the light kit
-        self.plotter = QtInteractor(self, auto_update=False, multi_samples=0,
-                                    lighting="none")
+        self.plotter = QtInteractor(self, auto_update=False, multi_samples=0, lighting="none")
         self.plotter.add_light(pv.Light(light_type="headlight", intensity=1.0))
         self.plotter.set_background(palette.BACKGROUND)
         layout = QVBoxLayout(self)
@@ -106,8 +105,15 @@ class ShapeView(QFrame):
         self.reset_view()
 
     def _add_surface(self, mode: str) -> None:
-        kwargs = dict(name=MESH_ACTOR, interpolation="gouraud", smooth_shading=False,
-                      reset_camera=False, pickable=True, ambient=0.2, diffuse=0.85)
+        kwargs = dict(
+            name=MESH_ACTOR,
+            interpolation="gouraud",
+            smooth_shading=False,
+            reset_camera=False,
+            pickable=True,
+            ambient=0.2,
+            diffuse=0.85,
+        )
         if mode == "texture":
             self.plotter.add_mesh(self.mesh, texture=self._texture, color="white", **kwargs)
         else:
@@ -151,9 +157,15 @@ class ShapeView(QFrame):
         self.marked_vertex = vertex
         if vertex is not None and self.mesh is not None:
             point = pv.PolyData(self.mesh.points[[vertex]])
-            self.plotter.add_mesh(point, color=color, point_size=16, name=MARKER_ACTOR,
-                                  render_points_as_spheres=True, pickable=False,
-                                  reset_camera=False)
+            self.plotter.add_mesh(
+                point,
+                color=color,
+                point_size=16,
+                name=MARKER_ACTOR,
+                render_points_as_spheres=True,
+                pickable=False,
+                reset_camera=False,
+            )
         if render:
             self.render()
 
@@ -168,8 +180,13 @@ class ShapeView(QFrame):
     def _show_placeholder(self) -> None:
         self._set_title("", "")
         if self._placeholder:
-            self.plotter.add_text(self._placeholder, position="upper_left", font_size=10,
-                                  color=palette.TEXT_COLOR, name="placeholder")
+            self.plotter.add_text(
+                self._placeholder,
+                position="upper_left",
+                font_size=10,
+                color=palette.TEXT_COLOR,
+                name="placeholder",
+            )
 
     def _set_title(self, name: str, details: str) -> None:
         if not name:
@@ -184,8 +201,11 @@ class ShapeView(QFrame):
         """Right-click on the surface calls ``callback(view, vertex)`` (visible vertex)."""
         self._pick_callback = callback
         self.plotter.enable_surface_point_picking(
-            callback=self._on_surface_point, show_message=False, show_point=False,
-            left_clicking=False, clear_on_no_selection=False,
+            callback=self._on_surface_point,
+            show_message=False,
+            show_point=False,
+            left_clicking=False,
+            clear_on_no_selection=False,
         )
 
     def _on_surface_point(self, point) -> None:
@@ -329,7 +349,8 @@ class CameraLink:
         # every render resets the clipping range (a ModifiedEvent): sync only real rotations,
         # or the views would keep re-rendering each other
         if self._orientation is not None and np.allclose(
-                _orientation(self._views[source].camera), self._orientation, atol=1e-9):
+            _orientation(self._views[source].camera), self._orientation, atol=1e-9
+        ):
             return
         self.sync_from(source)
 

@@ -99,20 +99,29 @@ def evaluate_result(
 
     evaluator = GeodesicEvaluator(full)
     cancel_fn = cancel.is_set if cancel is not None else None
-    maps = [g.vertex_map if g is not None else np.full(p.n_vertices, -1, np.int64)
-            for g, p in zip(gts, parts, strict=True)]
-    errors = [evaluator.errors(r.p2p, m, cancel=cancel_fn) if g is not None else None
-              for r, m, g in zip(result.parts, maps, gts, strict=True)]
+    maps = [
+        g.vertex_map if g is not None else np.full(p.n_vertices, -1, np.int64)
+        for g, p in zip(gts, parts, strict=True)
+    ]
+    errors = [
+        evaluator.errors(r.p2p, m, cancel=cancel_fn) if g is not None else None
+        for r, m, g in zip(result.parts, maps, gts, strict=True)
+    ]
     report = report_evaluation(full, parts, result, maps, evaluator=evaluator)
     out: list[PartEvaluation | None] = []
     for r, m, g, e, row in zip(result.parts, maps, gts, errors, report["parts"], strict=True):
         if g is None:
             out.append(None)
             continue
-        out.append(PartEvaluation(
-            iou=float(row["iou"]), errors=np.asarray(e, dtype=np.float64), summary=row,
-            gt_mask=gt_region(full, m), pred_mask=np.asarray(r.eta) > 0.5,
-        ))
+        out.append(
+            PartEvaluation(
+                iou=float(row["iou"]),
+                errors=np.asarray(e, dtype=np.float64),
+                summary=row,
+                gt_mask=gt_region(full, m),
+                pred_mask=np.asarray(r.eta) > 0.5,
+            )
+        )
     return out, report
 
 
@@ -147,8 +156,13 @@ class MatchWorker(QObject):
     cancelled = Signal()
     done = Signal()
 
-    def __init__(self, full: Shape, parts: Sequence[Shape], config: MatchConfig,
-                 gts: Sequence[GroundTruth | None]) -> None:
+    def __init__(
+        self,
+        full: Shape,
+        parts: Sequence[Shape],
+        config: MatchConfig,
+        gts: Sequence[GroundTruth | None],
+    ) -> None:
         super().__init__()
         self._full, self._parts, self._config = full, list(parts), config
         self._gts = list(gts)
@@ -186,16 +200,22 @@ class MatchWorker(QObject):
             self.done.emit()
 
     def _run(self) -> None:
-        result = _pipeline.match(self._full, self._parts, self._config,
-                                 callback=self.snapshot.emit, cancel=self._cancel)
+        result = _pipeline.match(
+            self._full, self._parts, self._config, callback=self.snapshot.emit, cancel=self._cancel
+        )
         output = RunOutput(result=result)
         if any(g is not None for g in self._gts):
             from spfc_core.evaluate import THRESHOLDS
 
-            self.snapshot.emit(Snapshot(stage="evaluate", message="evaluating against the "
-                                        "ground truth (geodesic errors, IoU)…"))
+            self.snapshot.emit(
+                Snapshot(
+                    stage="evaluate",
+                    message="evaluating against the ground truth (geodesic errors, IoU)…",
+                )
+            )
             output.evaluation, output.report = evaluate_result(
-                self._full, self._parts, result, self._gts, self._cancel)
+                self._full, self._parts, result, self._gts, self._cancel
+            )
             output.thresholds = np.asarray(THRESHOLDS, dtype=np.float64)
         else:
             output.evaluation = [None] * len(self._parts)

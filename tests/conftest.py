@@ -42,12 +42,15 @@ def _probe_display() -> str | None:
     on_linux = sys.platform.startswith("linux")
     if on_linux and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         if shutil.which("Xvfb") is None:
-            return ("no X display: DISPLAY is unset and the Xvfb binary is not installed "
-                    "(apt-get install xvfb; pytest-xvfb then starts it)")
+            return (
+                "no X display: DISPLAY is unset and the Xvfb binary is not installed "
+                "(apt-get install xvfb; pytest-xvfb then starts it)"
+            )
         return "no X display: DISPLAY is unset (was pytest-xvfb disabled, e.g. --no-xvfb?)"
     try:
-        proc = subprocess.run([sys.executable, "-c", _PROBE], capture_output=True, text=True,
-                              timeout=_PROBE_TIMEOUT_S)
+        proc = subprocess.run(
+            [sys.executable, "-c", _PROBE], capture_output=True, text=True, timeout=_PROBE_TIMEOUT_S
+        )
     except subprocess.TimeoutExpired:
         return f"Qt did not open the display within {_PROBE_TIMEOUT_S} s"
     if proc.returncode != 0:

@@ -17,8 +17,18 @@ from spfc_core.pipeline import fast_test_config
 
 from .meshgen import write_off
 
-SUMMARY_KEYS = {"mean_geodesic_error", "frac_below_0.05", "frac_below_0.075", "mean_iou",
-                "seconds_per_problem", "n_problems", "method", "protocol", "command", "problems"}
+SUMMARY_KEYS = {
+    "mean_geodesic_error",
+    "frac_below_0.05",
+    "frac_below_0.075",
+    "mean_iou",
+    "seconds_per_problem",
+    "n_problems",
+    "method",
+    "protocol",
+    "command",
+    "problems",
+}
 
 
 def capsule(bend: float = 0.0, count: int = 24) -> Shape:
@@ -46,8 +56,9 @@ def write_capsule_problem(folder: Path, bend: float, seed: int, m: int = 2, tag:
     if not full_path.exists():
         write_off(full_path, full.vertices, full.faces)
     src = capsule(bend)
-    prob = make_multipart(src, full, GroundTruth.from_map(np.arange(src.n_vertices)), m=m,
-                          seed=seed)
+    prob = make_multipart(
+        src, full, GroundTruth.from_map(np.arange(src.n_vertices)), m=m, seed=seed
+    )
     parts, gts = [], []
     for i, (part, gt) in enumerate(zip(prob.parts, prob.gts, strict=True), start=1):
         pp, gp = folder / f"{tag}_part{i}.off", folder / f"{tag}_part{i}.map"
@@ -96,8 +107,20 @@ def counting_match(monkeypatch):
 
 def _bench(csv_path, out, *extra):
     cfg = fast_config_file(csv_path.parent)
-    return cli.main(["bench", "pairs", "--root", str(csv_path), "-o", str(out),
-                     "--config", str(cfg), "-q", *extra])
+    return cli.main(
+        [
+            "bench",
+            "pairs",
+            "--root",
+            str(csv_path),
+            "-o",
+            str(out),
+            "--config",
+            str(cfg),
+            "-q",
+            *extra,
+        ]
+    )
 
 
 def test_bench_pairs_summary_is_correct(pairs_csv, tmp_path, counting_match):
@@ -133,8 +156,7 @@ def test_bench_pairs_summary_is_correct(pairs_csv, tmp_path, counting_match):
     assert summary["mean_iou"] == pytest.approx(np.mean(ious))
     assert 0 < summary["mean_geodesic_error"] < 1  # a fraction of sqrt(area), not x100
     assert (out / "curve.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert sorted(p.name for p in (out / "problems").iterdir()) == ["bent_a.json",
-                                                                  "bent_b.json"]
+    assert sorted(p.name for p in (out / "problems").iterdir()) == ["bent_a.json", "bent_b.json"]
 
 
 def test_bench_resume_skips_finished_problems(pairs_csv, tmp_path, counting_match):
@@ -174,8 +196,7 @@ def test_bench_ctrl_c_keeps_finished_problems(pairs_csv, tmp_path, monkeypatch):
 
 def test_bench_parallel_matches_serial(pairs_csv, tmp_path):
     assert _bench(pairs_csv, tmp_path / "serial", "--method", "fspm-independent") == 0
-    assert _bench(pairs_csv, tmp_path / "par", "--method", "fspm-independent",
-                  "--jobs", "2") == 0
+    assert _bench(pairs_csv, tmp_path / "par", "--method", "fspm-independent", "--jobs", "2") == 0
     a = json.loads((tmp_path / "serial" / "summary.json").read_text())
     b = json.loads((tmp_path / "par" / "summary.json").read_text())
     assert b["n_problems"] == 2 and b["jobs"] == 2
@@ -188,7 +209,11 @@ def test_method_configs():
     assert bench.method_config("no-rpart").solver.gamma1 == 0
     cfg = bench.method_config("fspm-independent", refine="icp", seed=3)
     assert (cfg.solver.joint, cfg.solver.gamma1, cfg.refine.method, cfg.solver.seed) == (
-        False, 0, "icp", 3)
+        False,
+        0,
+        "icp",
+        3,
+    )
     assert bench.method_config("wks").solver.descriptors.kind == "wks"
     assert bench.method_config("spfc").to_dict() == bench.MatchConfig().to_dict()
 
@@ -205,8 +230,7 @@ def test_method_configs():
 def test_bad_pairs_csv_exit_2(tmp_path, capsys, content, message):
     path = tmp_path / "pairs.csv"
     path.write_text(content)
-    assert cli.main(["bench", "pairs", "--root", str(path), "-o", str(tmp_path / "o"),
-                     "-q"]) == 2
+    assert cli.main(["bench", "pairs", "--root", str(path), "-o", str(tmp_path / "o"), "-q"]) == 2
     err = capsys.readouterr().err
     assert str(path) in err and message in err and "Traceback" not in err
 
@@ -214,8 +238,7 @@ def test_bad_pairs_csv_exit_2(tmp_path, capsys, content, message):
 def test_bench_missing_mesh_is_reported(tmp_path, capsys):
     path = tmp_path / "pairs.csv"
     path.write_text("full,parts,gts\nnope.off,a.off,a.map\n")
-    assert cli.main(["bench", "pairs", "--root", str(path), "-o", str(tmp_path / "o"),
-                     "-q"]) == 1
+    assert cli.main(["bench", "pairs", "--root", str(path), "-o", str(tmp_path / "o"), "-q"]) == 1
     captured = capsys.readouterr()
     assert "nope.off: file does not exist" in captured.err
     summary = json.loads((tmp_path / "o" / "summary.json").read_text())
@@ -223,13 +246,22 @@ def test_bench_missing_mesh_is_reported(tmp_path, capsys):
 
 
 def test_curve_has_one_line_per_summary(tmp_path):
-    s = bench.summarize_rows([{"mean_geodesic_error": 0.1, "frac_below_0.05": 0.5,
-                               "frac_below_0.075": 0.6, "seconds": 1.0,
-                               "parts": [{"iou": 0.5}],
-                               "curve": np.linspace(0, 1, 51).tolist()}])
+    s = bench.summarize_rows(
+        [
+            {
+                "mean_geodesic_error": 0.1,
+                "frac_below_0.05": 0.5,
+                "frac_below_0.075": 0.6,
+                "seconds": 1.0,
+                "parts": [{"iou": 0.5}],
+                "curve": np.linspace(0, 1, 51).tolist(),
+            }
+        ]
+    )
     assert s["mean_iou"] == 0.5 and len(s["curve"]) == 51
-    bench.plot_curves(tmp_path / "c.png", [("a", {**s, "method": "a"}),
-                                           ("b", {**s, "method": "b"})])
+    bench.plot_curves(
+        tmp_path / "c.png", [("a", {**s, "method": "a"}), ("b", {**s, "method": "b"})]
+    )
     assert (tmp_path / "c.png").stat().st_size > 1000
 
 
@@ -240,8 +272,26 @@ def test_bench_shrec16_one_problem(tmp_path):
         pytest.skip("SPFC_DATA is unset (folder with shrec16_partial_train/)")
     cfg = fast_config_file(tmp_path)
     out = tmp_path / "shrec"
-    assert cli.main(["bench", "shrec16", "--root", root, "--classes", "cat", "--limit", "1",
-                     "-o", str(out), "--config", str(cfg), "-q"]) == 0
+    assert (
+        cli.main(
+            [
+                "bench",
+                "shrec16",
+                "--root",
+                root,
+                "--classes",
+                "cat",
+                "--limit",
+                "1",
+                "-o",
+                str(out),
+                "--config",
+                str(cfg),
+                "-q",
+            ]
+        )
+        == 0
+    )
     s = json.loads((out / "summary.json").read_text())
     assert s["n_problems"] == 1 and s["problems"][0]["name"] == "cuts_cat_shape_1"
     assert "symmetric_mean_geodesic_error" in s

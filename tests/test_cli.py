@@ -53,8 +53,20 @@ def demo_run(tmp_path_factory, shared_evaluators):
     tmp = tmp_path_factory.mktemp("demo_match")
     full, parts, gts = demo_paths()
     out = tmp / "out"
-    argv = ["match", str(full), *map(str, parts), "--gt", *map(str, gts), "-o", str(out),
-            "--config", str(fast_config_file(tmp)), "--seed", "1", "--quiet"]
+    argv = [
+        "match",
+        str(full),
+        *map(str, parts),
+        "--gt",
+        *map(str, gts),
+        "-o",
+        str(out),
+        "--config",
+        str(fast_config_file(tmp)),
+        "--seed",
+        "1",
+        "--quiet",
+    ]
     rc = cli.main(argv)
     return rc, out, full, parts, gts
 
@@ -124,14 +136,45 @@ def small_problem(tmp_path):
 def test_match_small_problem_quiet_and_progress(small_problem, tmp_path, capsys):
     full, parts, gts, cfg = small_problem
     out = tmp_path / "out"
-    assert cli.main(["match", str(full), *map(str, parts), "-o", str(out), "--config",
-                     str(cfg), "--refine", "none", "--quiet"]) == 0
+    assert (
+        cli.main(
+            [
+                "match",
+                str(full),
+                *map(str, parts),
+                "-o",
+                str(out),
+                "--config",
+                str(cfg),
+                "--refine",
+                "none",
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     captured = capsys.readouterr()
     assert captured.err == "" and captured.out == ""
     assert {p.name for p in out.iterdir()} == OUT_FILES | {"p_part1.map", "p_part2.map"}
     assert "evaluation" not in json.loads((out / "report.json").read_text())
-    assert cli.main(["match", str(full), *map(str, parts), "-o", str(out), "--config",
-                     str(cfg), "--refine", "none", "--gt", *map(str, gts)]) == 0
+    assert (
+        cli.main(
+            [
+                "match",
+                str(full),
+                *map(str, parts),
+                "-o",
+                str(out),
+                "--config",
+                str(cfg),
+                "--refine",
+                "none",
+                "--gt",
+                *map(str, gts),
+            ]
+        )
+        == 0
+    )
     captured = capsys.readouterr()
     assert "step" in captured.err  # tqdm progress on stderr
     assert "p_part1: mean geodesic error" in captured.out
@@ -144,8 +187,12 @@ def test_garbage_mesh_exit_2_without_traceback(tmp_path):
     sph = capsule()
     write_off(good, sph.vertices, sph.faces)
     out = tmp_path / "out"
-    proc = subprocess.run([sys.executable, "-m", "spfc_core.cli", "match", str(good), str(bad),
-                           "-o", str(out)], capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "spfc_core.cli", "match", str(good), str(bad), "-o", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 2
     assert f"{bad}: not a text OFF file" in proc.stderr
     assert "Traceback" not in proc.stderr
@@ -156,11 +203,13 @@ def test_garbage_mesh_exit_2_without_traceback(tmp_path):
 def test_bad_input_exit_2(small_problem, tmp_path, capsys, case):
     full, parts, gts, cfg = small_problem
     argv = ["match", str(full), *map(str, parts), "-o", str(tmp_path / "out"), "-q"]
-    expect = {"missing": "nope.off: file does not exist",
-              "gt_count": "--gt: got 1 ground-truth files for 2 parts",
-              "bad_gt": "bad.map: line 2 is not numeric",
-              "config": "cfg.toml: unknown config key 'solverr'",
-              "larger_part": "larger part"}[case]
+    expect = {
+        "missing": "nope.off: file does not exist",
+        "gt_count": "--gt: got 1 ground-truth files for 2 parts",
+        "bad_gt": "bad.map: line 2 is not numeric",
+        "config": "cfg.toml: unknown config key 'solverr'",
+        "larger_part": "larger part",
+    }[case]
     if case == "missing":
         argv[2] = str(tmp_path / "nope.off")
     elif case == "gt_count":
@@ -194,8 +243,22 @@ def test_ctrl_c_exit_130_and_no_output(small_problem, tmp_path, monkeypatch):
     monkeypatch.setattr(cli._Progress, "__call__", interrupt)
     out = tmp_path / "run" / "out"
     out.parent.mkdir()
-    assert cli.main(["match", str(full), *map(str, parts), "-o", str(out), "--config",
-                     str(cfg), "--gt", *map(str, gts)]) == 130
+    assert (
+        cli.main(
+            [
+                "match",
+                str(full),
+                *map(str, parts),
+                "-o",
+                str(out),
+                "--config",
+                str(cfg),
+                "--gt",
+                *map(str, gts),
+            ]
+        )
+        == 130
+    )
     assert calls["n"] == 3
     assert list(out.parent.iterdir()) == [], "Ctrl-C left files behind"
 
@@ -203,8 +266,18 @@ def test_ctrl_c_exit_130_and_no_output(small_problem, tmp_path, monkeypatch):
 def test_ctrl_c_during_export_keeps_previous_output(small_problem, tmp_path, monkeypatch):
     full, parts, gts, cfg = small_problem
     out = tmp_path / "run" / "out"
-    argv = ["match", str(full), *map(str, parts), "-o", str(out), "--config", str(cfg),
-            "--refine", "none", "-q"]
+    argv = [
+        "match",
+        str(full),
+        *map(str, parts),
+        "-o",
+        str(out),
+        "--config",
+        str(cfg),
+        "--refine",
+        "none",
+        "-q",
+    ]
     assert cli.main(argv) == 0
     before = {p.name: p.read_bytes() for p in out.iterdir()}
 
@@ -223,11 +296,33 @@ def test_make_multipart_writes_pieces_and_maps(tmp_path, capsys):
     write_off(tmp_path / "shape.off", src.vertices, src.faces)
     (tmp_path / "shape.map").write_text("\n".join(map(str, range(src.n_vertices))) + "\n")
     out = tmp_path / "pieces"
-    assert cli.main(["make-multipart", str(tmp_path / "shape.off"), "--gt",
-                     str(tmp_path / "shape.map"), "--full", str(tmp_path / "full.off"),
-                     "--parts", "3", "--seed", "0", "-o", str(out)]) == 0
+    assert (
+        cli.main(
+            [
+                "make-multipart",
+                str(tmp_path / "shape.off"),
+                "--gt",
+                str(tmp_path / "shape.map"),
+                "--full",
+                str(tmp_path / "full.off"),
+                "--parts",
+                "3",
+                "--seed",
+                "0",
+                "-o",
+                str(out),
+            ]
+        )
+        == 0
+    )
     assert sorted(p.name for p in out.iterdir()) == [
-        "part_1.map", "part_1.off", "part_2.map", "part_2.off", "part_3.map", "part_3.off"]
+        "part_1.map",
+        "part_1.off",
+        "part_2.map",
+        "part_2.off",
+        "part_3.map",
+        "part_3.off",
+    ]
     fullm = load_mesh(tmp_path / "full.off")
     total = 0
     for i in (1, 2, 3):

@@ -6,8 +6,7 @@ import json
 import subprocess
 import sys
 
-FORBIDDEN = ("PySide6", "PyQt5", "PyQt6", "shiboken6", "pyvista", "vtk", "vtkmodules",
-             "pyvistaqt")
+FORBIDDEN = ("PySide6", "PyQt5", "PyQt6", "shiboken6", "pyvista", "vtk", "vtkmodules", "pyvistaqt")
 
 _SCRIPT = """
 import importlib, json, pkgutil, sys
@@ -23,8 +22,9 @@ print(json.dumps({"imported": names, "forbidden_loaded": loaded}))
 
 
 def test_core_imports_no_gui_stack() -> None:
-    proc = subprocess.run([sys.executable, "-c", _SCRIPT % (FORBIDDEN,)],
-                          capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(
+        [sys.executable, "-c", _SCRIPT % (FORBIDDEN,)], capture_output=True, text=True, timeout=300
+    )
     assert proc.returncode == 0, proc.stderr
     result = json.loads(proc.stdout.strip().splitlines()[-1])
     assert "spfc_core.mesh" in result["imported"]

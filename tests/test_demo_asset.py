@@ -110,8 +110,9 @@ def test_maps_match_parts(full: Shape, parts: list[Shape], maps: list[np.ndarray
         assert np.mean(gt >= 0) > 0.99, name
 
 
-def test_ground_truth_is_near_isometric(full: Shape, parts: list[Shape],
-                                        maps: list[np.ndarray]) -> None:
+def test_ground_truth_is_near_isometric(
+    full: Shape, parts: list[Shape], maps: list[np.ndarray]
+) -> None:
     rng = np.random.default_rng(0)
     for name, part, gt in zip(PARTS, parts, maps, strict=True):
         assert np.all(gt >= 0), "ratios below assume a complete map"

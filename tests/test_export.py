@@ -62,12 +62,26 @@ def _fake_result(full, parts, gts, noise: int = 0, k: int = 6) -> MatchResult:
         eta[gt] = 1.0
         etas[0][gt] = 0.0
         etas.append(eta)
-        prs.append(PartResult(name=part.name, p2p=p2p, p2p_solver=p2p.copy(), eta=eta,
-                              C=np.eye(k), Q=np.eye(k)[:, :4], r=4))
+        prs.append(
+            PartResult(
+                name=part.name,
+                p2p=p2p,
+                p2p_solver=p2p.copy(),
+                eta=eta,
+                C=np.eye(k),
+                Q=np.eye(k)[:, :4],
+                r=4,
+            )
+        )
     eta_all = np.vstack(etas)
-    return MatchResult(parts=prs, eta_null=eta_all[0], labels=np.argmax(eta_all, 0),
-                       timings={"solver": 1.0, "refine": 0.5, "total": 1.5},
-                       config=MatchConfig(), scale=1.0)
+    return MatchResult(
+        parts=prs,
+        eta_null=eta_all[0],
+        labels=np.argmax(eta_all, 0),
+        timings={"solver": 1.0, "refine": 0.5, "total": 1.5},
+        config=MatchConfig(),
+        scale=1.0,
+    )
 
 
 def test_export_writes_every_file_and_they_parse(tmp_path):
@@ -123,11 +137,13 @@ def test_evaluate_result_perfect_and_noisy(tmp_path):
         assert row["iou"] == pytest.approx(1.0)
     assert ev["all"]["mean_iou"] == pytest.approx(1.0)
     assert len(ev["all"]["curve"]) == len(ev["thresholds"])
-    noisy = evaluate_result(full, parts, _fake_result(full, parts, gts, noise=20), gts,
-                            gts_sym=[gts[0], None])
+    noisy = evaluate_result(
+        full, parts, _fake_result(full, parts, gts, noise=20), gts, gts_sym=[gts[0], None]
+    )
     assert noisy["parts"][0]["mean_geodesic_error"] > 0
     assert noisy["parts"][0]["symmetric_mean_geodesic_error"] == pytest.approx(
-        noisy["parts"][0]["mean_geodesic_error"])
+        noisy["parts"][0]["mean_geodesic_error"]
+    )
     with pytest.raises(InputError, match="2 parts"):
         evaluate_result(full, parts, _fake_result(full, parts, gts), gts[:1])
 
@@ -221,13 +237,24 @@ def test_segmentation_ply_ascii_palette_and_errors(tmp_path):
     write_segmentation_ply(path, full, labels, colors=per_vertex)
     assert (read_segmentation_ply(path)[3] == per_vertex).all()
     # an ASCII PLY with the same properties (e.g. re-saved by MeshLab)
-    lines = ["ply", "format ascii 1.0", f"element vertex {full.n_vertices}",
-             "property float x", "property float y", "property float z", "property int label",
-             "property uchar red", "property uchar green", "property uchar blue",
-             f"element face {full.n_faces}", "property list uchar int vertex_indices",
-             "end_header"]
-    lines += [f"{x} {y} {z} {int(q)} 1 2 3" for (x, y, z), q in zip(full.vertices, labels,
-                                                                     strict=True)]
+    lines = [
+        "ply",
+        "format ascii 1.0",
+        f"element vertex {full.n_vertices}",
+        "property float x",
+        "property float y",
+        "property float z",
+        "property int label",
+        "property uchar red",
+        "property uchar green",
+        "property uchar blue",
+        f"element face {full.n_faces}",
+        "property list uchar int vertex_indices",
+        "end_header",
+    ]
+    lines += [
+        f"{x} {y} {z} {int(q)} 1 2 3" for (x, y, z), q in zip(full.vertices, labels, strict=True)
+    ]
     lines += [f"3 {a} {b} {c}" for a, b, c in full.faces]
     (tmp_path / "a.ply").write_text("\n".join(lines) + "\n")
     v, f, lab, _ = read_segmentation_ply(tmp_path / "a.ply")

@@ -75,9 +75,12 @@ def _load_only_mesh_error(path) -> None:
 
 
 @FUZZ
-@given(data=st.binary(max_size=600), suffix=st.sampled_from(MESH_SUFFIXES),
-       gz=st.booleans(), header=st.sampled_from([b"", b"OFF\n", b"ply\n", b"solid x\n",
-                                                 b"v 0 0 0\n", b"OFF\n3 1 0\n"]))
+@given(
+    data=st.binary(max_size=600),
+    suffix=st.sampled_from(MESH_SUFFIXES),
+    gz=st.booleans(),
+    header=st.sampled_from([b"", b"OFF\n", b"ply\n", b"solid x\n", b"v 0 0 0\n", b"OFF\n3 1 0\n"]),
+)
 def test_load_mesh_random_bytes(work, data, suffix, gz, header):
     folder, _ = work
     path = folder / f"random{suffix}{'.gz' if gz else ''}"
@@ -113,8 +116,17 @@ def test_load_mesh_truncated_or_corrupted_valid_files(work, data, gz):
     _load_only_mesh_error(path)
 
 
-_TOKENS = list("0123456789 -+.eE\n\t#xnaif") + ["nan", "inf", "1e999", "99999999999999999999",
-                                                "\r\n", "\x00", "-1", "\n3 ", "1e-400"]
+_TOKENS = list("0123456789 -+.eE\n\t#xnaif") + [
+    "nan",
+    "inf",
+    "1e999",
+    "99999999999999999999",
+    "\r\n",
+    "\x00",
+    "-1",
+    "\n3 ",
+    "1e-400",
+]
 _TEXT = st.lists(st.sampled_from(_TOKENS), max_size=120).map("".join)
 
 
@@ -132,9 +144,13 @@ def _write(path, text: str, gz: bool, raw: bytes | None = None) -> None:
 
 
 @FUZZ
-@given(text=_TEXT, raw=st.one_of(st.none(), st.binary(max_size=200)), gz=st.booleans(),
-       n_part=st.one_of(st.none(), st.integers(0, 20)),
-       n_full=st.one_of(st.none(), st.integers(0, 50)))
+@given(
+    text=_TEXT,
+    raw=st.one_of(st.none(), st.binary(max_size=200)),
+    gz=st.booleans(),
+    n_part=st.one_of(st.none(), st.integers(0, 20)),
+    n_full=st.one_of(st.none(), st.integers(0, 50)),
+)
 def test_read_map_and_vts(work, text, raw, gz, n_part, n_full):
     folder, _ = work
     p = folder / ("fz.map" + (".gz" if gz else ""))
@@ -158,15 +174,26 @@ def full_shape(work):
 _ROW = st.tuples(
     st.one_of(st.integers(-3, 100), st.sampled_from(["x", "1.5", "nan", "1e30"])),
     st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.sampled_from(["a", "0.5"])),
-    st.floats(-2, 2), st.floats(-2, 2),
+    st.floats(-2, 2),
+    st.floats(-2, 2),
 ).map(lambda r: " ".join(str(x) for x in r))
 
 
-@settings(FUZZ, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
-                                       HealthCheck.function_scoped_fixture])
-@given(rows=st.lists(_ROW, max_size=12), junk=_TEXT, mode=st.sampled_from(["rows", "junk",
-                                                                           "both"]),
-       gz=st.booleans(), n_part=st.one_of(st.none(), st.integers(0, 12)))
+@settings(
+    FUZZ,
+    suppress_health_check=[
+        HealthCheck.too_slow,
+        HealthCheck.data_too_large,
+        HealthCheck.function_scoped_fixture,
+    ],
+)
+@given(
+    rows=st.lists(_ROW, max_size=12),
+    junk=_TEXT,
+    mode=st.sampled_from(["rows", "junk", "both"]),
+    gz=st.booleans(),
+    n_part=st.one_of(st.none(), st.integers(0, 12)),
+)
 def test_read_baryc_gt(work, full_shape, rows, junk, mode, gz, n_part):
     folder, _ = work
     text = {"rows": "\n".join(rows), "junk": junk, "both": "\n".join(rows) + junk}[mode]

@@ -172,13 +172,15 @@ def test_window_shows_one_view_per_shape(qtbot, small_problem) -> None:
     assert f"{load_mesh(full_path).n_vertices:,} vertices" in status
 
 
-def test_bad_mesh_shows_error_and_app_stays_usable(qtbot, small_problem, bad_mesh, errors,
-                                                   monkeypatch) -> None:
+def test_bad_mesh_shows_error_and_app_stays_usable(
+    qtbot, small_problem, bad_mesh, errors, monkeypatch
+) -> None:
     full_path, part_paths = small_problem
     window = _show(qtbot, None, [])
     # via the menu action, with the file dialog answered by a monkeypatch
-    monkeypatch.setattr(QFileDialog, "getOpenFileName",
-                        staticmethod(lambda *a, **k: (str(bad_mesh), "")))
+    monkeypatch.setattr(
+        QFileDialog, "getOpenFileName", staticmethod(lambda *a, **k: (str(bad_mesh), ""))
+    )
     window.action_open_full.trigger()
     assert len(errors) == 1
     title, text = errors[0]
@@ -240,8 +242,9 @@ def test_screenshot_action_writes_png(qtbot, small_problem, tmp_path, monkeypatc
     full_path, part_paths = small_problem
     window = _show(qtbot, full_path, part_paths)
     target = tmp_path / "shot.png"
-    monkeypatch.setattr(QFileDialog, "getSaveFileName",
-                        staticmethod(lambda *a, **k: (str(target), "")))
+    monkeypatch.setattr(
+        QFileDialog, "getSaveFileName", staticmethod(lambda *a, **k: (str(target), ""))
+    )
     window.action_save_screenshot.trigger()
     assert target.read_bytes()[:8] == PNG_MAGIC
     image = QImage(str(target))
@@ -264,7 +267,10 @@ def test_cli_demo_screenshot_subprocess(demo_paths, tmp_path) -> None:
     target = tmp_path / "demo.png"
     proc = subprocess.run(
         [sys.executable, "-m", "spfc_gui.app", "--demo", "--screenshot", str(target), "--quit"],
-        capture_output=True, text=True, timeout=120, env=dict(os.environ),
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=dict(os.environ),
     )
     assert proc.returncode == 0, proc.stderr
     assert "Traceback" not in proc.stderr

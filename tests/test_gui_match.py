@@ -52,8 +52,11 @@ def _make_window(settings_path: Path, config=None) -> MainWindow:
     settings = QSettings(str(settings_path), QSettings.Format.IniFormat)
     window = MainWindow(settings=settings, base_config=config or fast_test_config())
     window.show()
-    _wait(lambda: window.windowHandle() is not None and window.windowHandle().isExposed(), 10,
-          "the window")
+    _wait(
+        lambda: window.windowHandle() is not None and window.windowHandle().isExposed(),
+        10,
+        "the window",
+    )
     return window
 
 
@@ -188,8 +191,11 @@ def test_play_button_replays_to_the_end(demo_run) -> None:
     window.timeline.play()  # from the end: restarts at 0
     assert window.timeline.playing and window.timeline.index == 0
     seen = set()
-    _wait(lambda: seen.add(window.timeline.index) or not window.timeline.playing, 120,
-          "the replay to finish")
+    _wait(
+        lambda: seen.add(window.timeline.index) or not window.timeline.playing,
+        120,
+        "the replay to finish",
+    )
     assert window.timeline.index == len(window.history) - 1
     assert len(seen) > len(window.history) // 2
 
@@ -205,7 +211,8 @@ def test_iou_table_and_error_curve(demo_run) -> None:
         assert 0.0 <= iou <= 1.0
         assert iou == pytest.approx(report["parts"][r]["iou"], abs=1e-3)
         assert float(table.cell_text(r, 2)) == pytest.approx(
-            report["parts"][r]["mean_geodesic_error"], abs=1e-3)
+            report["parts"][r]["mean_geodesic_error"], abs=1e-3
+        )
     assert table.cell_text(n, 0) == "mean"
     assert window.error_curve.n_curves == n
     assert window.inspection_dock.isEnabled()
@@ -229,8 +236,9 @@ def test_tp_fp_fn_and_error_heat_map(demo_run) -> None:
     window.part_filter.setCurrentIndex(0)
     window.set_overlay("error")
     for view, e in zip(window.parts_grid.views, ev, strict=True):
-        np.testing.assert_array_equal(np.array(view.mesh.point_data["rgb"]),
-                                      coloring.error_colors(e.errors))
+        np.testing.assert_array_equal(
+            np.array(view.mesh.point_data["rgb"]), coloring.error_colors(e.errors)
+        )
     window.timeline.set_index(0)  # moving the slider goes back to the timeline
     assert window.overlay == "timeline"
 
@@ -294,7 +302,8 @@ def test_export_writes_files_that_parse(demo_run, tmp_path, monkeypatch) -> None
         np.testing.assert_array_equal(npz["labels"], window.model.result.labels)
     report = json.loads((out / "report.json").read_text())
     assert report["evaluation"]["parts"][0]["iou"] == pytest.approx(
-        window.model.report["parts"][0]["iou"])
+        window.model.report["parts"][0]["iou"]
+    )
     seg = export.read_segmentation_ply(out / "segmentation.ply")
     assert seg is not None
     assert {"result.npz", "report.json", "segmentation.ply"} <= names
@@ -320,8 +329,7 @@ def test_screenshots_of_each_mode_are_not_blank(demo_run, tmp_path) -> None:
     modes = {
         "eta": lambda: window.timeline.set_index(h.last_eta_index()),
         "colour": lambda: (window.set_transfer("colour"), window.timeline.set_index(len(h) - 1)),
-        "texture": lambda: (window.set_transfer("texture"),
-                            window.timeline.set_index(len(h) - 1)),
+        "texture": lambda: (window.set_transfer("texture"), window.timeline.set_index(len(h) - 1)),
         "tpfpfn": lambda: window.set_overlay("tpfpfn"),
         "error": lambda: window.set_overlay("error"),
     }
@@ -355,8 +363,11 @@ def test_cancel_stops_the_run_quickly(qapp, tmp_path) -> None:
     assert window.start_match()
     got = []
     window.worker.snapshot.connect(got.append)
-    _wait(lambda: any(s.stage in ("q-step", "z-step") for s in got), RUN_TIMEOUT_S,
-          "the solver to start")
+    _wait(
+        lambda: any(s.stage in ("q-step", "z-step") for s in got),
+        RUN_TIMEOUT_S,
+        "the solver to start",
+    )
     t0 = time.monotonic()
     window.cancel_button.click()
     _wait(lambda: rec.outcomes, 10, "the cancelled run to end")
@@ -375,8 +386,11 @@ def test_close_during_a_run_cancels_and_waits(qapp, tmp_path) -> None:
     got = []
     window.worker.snapshot.connect(got.append)
     thread = window.thread
-    _wait(lambda: any(s.stage in ("q-step", "z-step") for s in got), RUN_TIMEOUT_S,
-          "the solver to start")
+    _wait(
+        lambda: any(s.stage in ("q-step", "z-step") for s in got),
+        RUN_TIMEOUT_S,
+        "the solver to start",
+    )
     plotters = [v.plotter for v in window.shape_views]
     t0 = time.monotonic()
     assert window.close()
@@ -387,8 +401,9 @@ def test_close_during_a_run_cancels_and_waits(qapp, tmp_path) -> None:
         QApplication.processEvents()
 
 
-def test_solver_error_shows_dialog_and_app_stays_usable(qapp, tmp_path, errors,
-                                                        monkeypatch) -> None:
+def test_solver_error_shows_dialog_and_app_stays_usable(
+    qapp, tmp_path, errors, monkeypatch
+) -> None:
     from spfc_core import pipeline
 
     window = _demo_window(tmp_path)
@@ -441,8 +456,13 @@ def test_drop_files_and_recent_problems(qapp, tmp_path, errors) -> None:
     mime = QMimeData()
     mime.setUrls([QUrl.fromLocalFile(str(p)) for p in paths])
     pos = QPointF(window.full_view.mapTo(window, QPoint(50, 50)))
-    event = QDropEvent(pos, Qt.DropAction.CopyAction, mime, Qt.MouseButton.LeftButton,
-                       Qt.KeyboardModifier.NoModifier)
+    event = QDropEvent(
+        pos,
+        Qt.DropAction.CopyAction,
+        mime,
+        Qt.MouseButton.LeftButton,
+        Qt.KeyboardModifier.NoModifier,
+    )
     window.dropEvent(event)
     _wait(lambda: window.model.n_parts == 1, 10, "the dropped files to load")
     assert window.model.full.n_vertices == full.n_vertices and not errors
@@ -482,8 +502,12 @@ def test_parameters_defaults_settings_and_reset(qapp, tmp_path) -> None:
     again.reset_button.click()
     assert again.value("solver.k") == defaults.solver.k
     assert again.value("refine.zoomout.k_end") is None  # "auto"
-    assert ParametersPanel(QSettings(str(tmp_path / "p.ini"),
-                                     QSettings.Format.IniFormat)).value("solver.k") == 90
+    assert (
+        ParametersPanel(QSettings(str(tmp_path / "p.ini"), QSettings.Format.IniFormat)).value(
+            "solver.k"
+        )
+        == 90
+    )
 
 
 def test_history_is_bounded_and_compact() -> None:
@@ -501,7 +525,8 @@ def test_history_is_bounded_and_compact() -> None:
             assert h.eta_of(i) is not None and h[i].p2p[0].dtype == np.int32
     eta_frames = sum(1 for i in range(len(h)) if not h[i].is_map)
     assert h.nbytes == eta_frames * 2 * (m + 1) * n + sum(
-        sum(p.nbytes for p in h[i].p2p) for i in range(len(h)) if h[i].is_map)
+        sum(p.nbytes for p in h[i].p2p) for i in range(len(h)) if h[i].is_map
+    )
 
 
 # ---- command line --------------------------------------------------------------------------
@@ -518,9 +543,24 @@ def test_cli_auto_match_screenshot(tmp_path) -> None:
     target = tmp_path / "auto.png"
     env = dict(os.environ, **{SETTINGS_ENV: str(tmp_path / "s.ini")})
     proc = subprocess.run(
-        [sys.executable, "-m", "spfc_gui.app", "--demo", "--auto-match", "--config", str(config),
-         "--show", "tpfpfn", "--screenshot", str(target), "--quit"],
-        capture_output=True, text=True, timeout=RUN_TIMEOUT_S, env=env,
+        [
+            sys.executable,
+            "-m",
+            "spfc_gui.app",
+            "--demo",
+            "--auto-match",
+            "--config",
+            str(config),
+            "--show",
+            "tpfpfn",
+            "--screenshot",
+            str(target),
+            "--quit",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=RUN_TIMEOUT_S,
+        env=env,
     )
     assert proc.returncode == 0, proc.stderr
     assert "Traceback" not in proc.stderr

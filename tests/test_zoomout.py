@@ -254,15 +254,16 @@ def test_extra_final_iterations_and_rpmr_steps(problem):
     base = dict(k0=6, k_end=12, n_samples_part=200, n_samples_full=400)
     a = run(P, ZoomOutConfig(method="knn", n_extra_final=3, **base), init_p2p=P["gt"].copy())
     n_grow = 12 - 6 + 1
-    assert a.history[: n_grow] == schedule(6, 12, 1, P["r"], P["k"], P["ef"].shape[1])
+    assert a.history[:n_grow] == schedule(6, 12, 1, P["r"], P["k"], P["ef"].shape[1])
     assert n_grow < len(a.history) <= n_grow + 3
     assert all(h == a.history[n_grow - 1] for h in a.history[n_grow:])
     for steps, expect in ((2, [0, 1]), (-2, [n_grow - 2, n_grow - 1]), (None, list(range(n_grow)))):
         snaps = []
         run(
             P,
-            ZoomOutConfig(method="regularized", rpmr_every=1, rpmr_steps=steps, n_extra_final=1,
-                          **base),
+            ZoomOutConfig(
+                method="regularized", rpmr_every=1, rpmr_steps=steps, n_extra_final=1, **base
+            ),
             init_p2p=P["gt"].copy(),
             callback=snaps.append,
         )
@@ -279,8 +280,14 @@ def test_sampling_modes_repair_noisy_map(problem):
     for sampling in ("area", "random"):
         res = run(
             P,
-            ZoomOutConfig(method="knn", k0=6, k_end=24, n_samples_part=150, n_samples_full=300,
-                          sampling=sampling),
+            ZoomOutConfig(
+                method="knn",
+                k0=6,
+                k_end=24,
+                n_samples_part=150,
+                n_samples_full=300,
+                sampling=sampling,
+            ),
             init_p2p=noisy,
         )
         assert err(P, res.p2p) < 0.03, (sampling, err(P, res.p2p))

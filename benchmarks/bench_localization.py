@@ -1,0 +1,130 @@
+"""Localisation benchmark: SHREC'16 cuts, m = 3 parts, 8 classes × 2 shapes, seed 0.
+
+Mean area-weighted IoU of {η_i > 0.5} against the ground-truth regions
+(:meth:`MultiPartProblem.part_regions`), BEFORE refinement, and solver seconds per problem,
+for the variants
+
+* ``full``        the default :class:`~spfc_core.config.SolverConfig`;
+* ``no-rpart``    γ1 = 0 (no Hamiltonian part regulariser);
+* ``independent`` joint = False (no partition of unity, independent region proposals);
+* ``wks``         WKS descriptors instead of SHOT;
+* ``proposal``    the initial descriptor-vote proposal alone (IoU of ``Z_init``, from the full run).
+
+Usage::
+
+    SPFC_DATA=/path/to/data python benchmarks/bench_localization.py OUT.json \
+        [--variants full,no-rpart,independent] [--classes dog,cat] [--per-class 2]
+
+The JSON holds every problem's per-part IoUs and timings. The data are research-only: write
+OUT.json outside the repository.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from spfc_core.config import SolverConfig  # noqa: E402
+from spfc_core.datasets import shrec16_multipart  # noqa: E402
+from spfc_core.evaluate import indicator_iou  # noqa: E402
+from spfc_core.solver import eta_of, solve  # noqa: E402
+
+CLASSES = ["cat", "centaur", "david", "dog", "horse", "michael", "victoria", "wolf"]
+
+
+def variant_config(name: str) -> SolverConfig:
+    cfg = SolverConfig()
+    if name == "full":
+        return cfg
+    if name == "no-rpart":
+        return dataclasses.replace(cfg, gamma1=0.0)
+    if name == "independent":
+        return dataclasses.replace(cfg, joint=False)
+    if name == "wks":
+        return dataclasses.replace(
+            cfg, descriptors=dataclasses.replace(cfg.descriptors, kind="wks")
+        )
+    raise SystemExit(f"unknown variant {name!r}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("out", help="JSON output path (outside the repository)")
+    ap.add_argument("--variants", default="full,no-rpart,independent")
+    ap.add_argument("--classes", default=",".join(CLASSES))
+    ap.add_argument("--per-class", type=int, default=2)
+    ap.add_argument("--data", default=os.environ.get("SPFC_DATA"))
+    args = ap.parse_args()
+    if not args.data:
+        raise SystemExit("set SPFC_DATA or pass --data (folder with shrec16_partial_train/)")
+    warnings.filterwarnings("ignore")
+    root = Path(args.data) / "shrec16_partial_train"
+    probs = list(
+        shrec16_multipart(
+            root, "cuts", classes=args.classes.split(","), per_class=args.per_class, m=3, seed=0
+        )
+    )
+    report: dict = {"problems": [p.name for p in probs], "variants": {}}
+    for vname in args.variants.split(","):
+        cfg = variant_config(vname)
+        rows = []
+        for pb in probs:
+            t0 = time.perf_counter()
+            st = solve(pb.full, pb.parts, cfg)
+            dt = time.perf_counter() - t0
+            regs = pb.part_regions()
+            iou = [indicator_iou(pb.full, st.etas[i + 1], regs[i]) for i in range(len(regs))]
+            iou0 = [
+                indicator_iou(pb.full, eta_of(st.Z_init[i + 1]), regs[i]) for i in range(len(regs))
+            ]
+            rows.append(
+                dict(
+                    name=pb.name,
+                    iou=iou,
+                    iou_init=iou0,
+                    seconds=dt,
+                    n_full=int(pb.full.n_vertices),
+                    timings={k: float(v) for k, v in st.timings.items()},
+                )
+            )
+            print(
+                f"{vname:12s} {pb.name:28s} IoU {np.mean(iou):.3f} (init {np.mean(iou0):.3f})"
+                f" {dt:6.1f} s",
+                flush=True,
+            )
+        mean = float(np.mean([np.mean(r["iou"]) for r in rows]))
+        mean0 = float(np.mean([np.mean(r["iou_init"]) for r in rows]))
+        secs = float(np.mean([r["seconds"] for r in rows]))
+        report["variants"][vname] = dict(
+            config=dataclasses.asdict(cfg),
+            rows=rows,
+            mean_iou=mean,
+            mean_iou_init=mean0,
+            seconds_per_problem=secs,
+        )
+        print(
+            f"== {vname}: mean IoU {mean:.3f} (initial proposal {mean0:.3f}), "
+            f"{secs:.1f} s / problem",
+            flush=True,
+        )
+        Path(args.out).write_text(json.dumps(report, indent=1))
+    print("\n| variant | mean IoU | initial IoU | s / problem |\n|---|---|---|---|")
+    for vname, v in report["variants"].items():
+        print(
+            f"| {vname} | {v['mean_iou']:.3f} | {v['mean_iou_init']:.3f} | "
+            f"{v['seconds_per_problem']:.1f} |"
+        )
+
+
+if __name__ == "__main__":
+    main()
