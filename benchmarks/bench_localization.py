@@ -44,12 +44,14 @@ CLASSES = ["cat", "centaur", "david", "dog", "horse", "michael", "victoria", "wo
 
 def variant_config(name: str) -> SolverConfig:
     cfg = SolverConfig()
-    if name == "full":
+    if name == "default":  # gamma1 = 0 (R_part is opt-in, see SolverConfig)
         return cfg
+    if name in ("full", "rpart"):  # the paper's full objective, with R_part
+        return dataclasses.replace(cfg, gamma1=1.0)
     if name == "no-rpart":
         return dataclasses.replace(cfg, gamma1=0.0)
-    if name == "independent":
-        return dataclasses.replace(cfg, joint=False)
+    if name == "independent":  # FSPM per part with its own localisation
+        return dataclasses.replace(cfg, joint=False, gamma1=0.0)
     if name == "wks":
         return dataclasses.replace(
             cfg, descriptors=dataclasses.replace(cfg.descriptors, kind="wks")

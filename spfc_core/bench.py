@@ -22,7 +22,8 @@ Protocols
 
 Methods (:data:`METHODS`)
 -------------------------
-``spfc`` (the defaults), ``no-rpart`` (``solver.gamma1 = 0``), ``fspm-independent``
+``spfc`` (the defaults), ``rpart`` (``solver.gamma1 = 1``: with the Hamiltonian part
+regulariser, off by default), ``no-rpart`` (``solver.gamma1 = 0``), ``fspm-independent``
 (``solver.joint = False``, ``gamma1 = 0``), ``wks`` (``solver.descriptors.kind = "wks"``).
 
 Outputs in ``OUTDIR``
@@ -63,7 +64,7 @@ from .export import _jsonable, atomic_write_bytes, atomic_write_json, package_ve
 log = logging.getLogger(__name__)
 
 PROTOCOLS = ("shrec16", "shrec16-multipart", "faust-multipart", "pairs")
-METHODS = ("spfc", "no-rpart", "fspm-independent", "wks")
+METHODS = ("spfc", "rpart", "no-rpart", "fspm-independent", "wks")
 REFINE_METHODS = ("regzoomout", "zoomout", "icp", "none")
 GT_FORMATS = ("auto", "map", "baryc_gt", "vts")
 
@@ -102,7 +103,9 @@ def method_config(
             "--method", f"unknown method {method!r}; expected one of " + ", ".join(METHODS)
         )
     cfg = MatchConfig.from_dict((base or MatchConfig()).to_dict())
-    if method == "no-rpart":
+    if method == "rpart":
+        cfg.solver.gamma1 = 1.0
+    elif method == "no-rpart":
         cfg.solver.gamma1 = 0.0
     elif method == "fspm-independent":
         cfg.solver.joint = False
