@@ -46,6 +46,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from .dataterm import estimate_rank  # noqa: F401 (one definition, re-exported)
 from .errors import Cancelled, InputError
 from .knn import nearest_neighbors
 from .rpmr import RPMRConfig, rpmr_align
@@ -148,27 +149,6 @@ class ZoomOutResult:
     C: NDArray[np.float64]
     history: list[tuple[int, int]]
     elapsed: float
-
-
-def estimate_rank(evals_part: NDArray, evals_full: NDArray) -> int:
-    """Rank of a partial functional map: ``r = #{λ_i(X) < max_j μ_j(Y)}`` (PFM).
-
-    Parameters
-    ----------
-    evals_part : (k,) ndarray
-        Part eigenvalues (same normalised units as the full shape's).
-    evals_full : (k,) ndarray
-
-    Returns
-    -------
-    int
-        ``r`` in ``[1, k]``.
-    """
-    lp = np.asarray(evals_part, dtype=np.float64).ravel()
-    lf = np.asarray(evals_full, dtype=np.float64).ravel()
-    if lp.size == 0 or lf.size == 0:
-        raise InputError("estimate_rank", f"empty eigenvalue arrays {lp.shape}, {lf.shape}")
-    return int(np.clip(np.sum(lp < lf.max()), 1, lp.size))
 
 
 def schedule(
