@@ -82,6 +82,7 @@ def laplacian_eigenpairs(
     subset: NDArray | None = None,
     ref_area: float | None = None,
     tol: float = 1e-10,
+    blas_threads: int | None = None,
 ) -> tuple[NDArray, NDArray]:
     """Smallest ``k`` eigenpairs of ``L φ = λ diag(mass) φ``.
 
@@ -98,6 +99,8 @@ def laplacian_eigenpairs(
         original units). Defaults to ``mass.sum()``.
     tol : float
         Lanczos tolerance.
+    blas_threads : int, optional
+        BLAS threads inside ARPACK (None = leave the current setting).
 
     Returns
     -------
@@ -124,9 +127,10 @@ def laplacian_eigenpairs(
     op = sla.LinearOperator(shifted.shape, matvec=lu.solve, dtype=np.float64)
     ncv = min(A.shape[0] - 1, max(2 * k + 1, k + 32))
     v0 = np.sqrt(m / a)
-    # ARPACK's level-2 BLAS gains nothing from threads here, and an oversubscribed OpenBLAS
-    # pool made the same solve 6x slower on a loaded 2-core machine (2.6 s vs 16 s).
-    with threadpool_limits(limits=1, user_api="blas"):
+    # BLAS threads: two threads gave 0.82 s vs 1.10 s (one thread) for dog at k = 90 on a quiet
+    # 2-core machine, but an oversubscribed pool made it 6x slower under heavy load (2.6 s vs
+    # 16 s); `match()` caps BLAS threads for the whole run (MatchConfig.blas_threads).
+    with threadpool_limits(limits=blas_threads, user_api="blas"):
         mu, y = sla.eigsh(op, k=k, which="LA", ncv=ncv, tol=tol, v0=v0)
     order = np.argsort(-mu)
     evals = 1.0 / mu[order] + UNIT_AREA_SHIFT
