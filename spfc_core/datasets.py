@@ -1244,14 +1244,9 @@ def gt_image_region(full: Shape, vertex_map: NDArray, rings: int = 1) -> BoolArr
     -------
     (n_full,) bool ndarray
     """
-    vm = np.asarray(vertex_map, dtype=np.int64)
-    img = np.zeros(full.n_vertices, dtype=bool)
-    img[vm[vm >= 0]] = True
-    if rings <= 0:
-        return img
-    dil = full.grow(img, rings)
-    ero = ~full.grow(~dil, rings)
-    return ero | img
+    from .evaluate import gt_region
+
+    return gt_region(full, vertex_map, rings=max(int(rings), 0), mode="close")
 
 
 def make_multipart(
