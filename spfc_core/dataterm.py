@@ -757,9 +757,7 @@ def functional_map_from_q(q: NDArray, k_part: int | None = None) -> FloatArray:
 
 
 def _nearest_rows(source: NDArray, target: NDArray) -> IntArray:
-    """Exact Euclidean nearest neighbour (brute force, float32) of every source row.
-
-    Uses faiss ``IndexFlatL2`` when available, otherwise blocked BLAS.
+    """Exact Euclidean nearest neighbour of every source row (see :mod:`spfc_core.knn`).
 
     Parameters
     ----------
@@ -771,33 +769,9 @@ def _nearest_rows(source: NDArray, target: NDArray) -> IntArray:
     (n_s,) int64 ndarray
         Row index into ``target``.
     """
-    try:  # the shared exact-kNN module (float32 faiss + float64 re-ranking) when present
-        from .knn import nearest_neighbors
-    except ImportError:  # pragma: no cover - knn.py is written concurrently
-        nearest_neighbors = None
-    if nearest_neighbors is not None:
-        return np.asarray(nearest_neighbors(source, target), dtype=np.int64)
-    src = np.ascontiguousarray(source, dtype=np.float32)
-    tgt = np.ascontiguousarray(target, dtype=np.float32)
-    if src.ndim != 2 or tgt.ndim != 2 or src.shape[1] != tgt.shape[1]:
-        raise InputError("embeddings", f"shapes {src.shape} and {tgt.shape} do not match")
-    if tgt.shape[0] == 0:
-        raise InputError("target", "no target points")
-    try:
-        import faiss
-    except ImportError:  # pragma: no cover - faiss is a dependency
-        faiss = None
-    if faiss is not None:
-        index = faiss.IndexFlatL2(tgt.shape[1])
-        index.add(tgt)
-        _, idx = index.search(src, 1)
-        return idx[:, 0].astype(np.int64)
-    out = np.empty(src.shape[0], dtype=np.int64)
-    tn = np.einsum("ij,ij->i", tgt, tgt)
-    for lo in range(0, src.shape[0], 2048):
-        blk = src[lo : lo + 2048]
-        out[lo : lo + 2048] = np.argmin(tn[None, :] - 2.0 * blk @ tgt.T, axis=1)
-    return out
+    from .knn import nearest_neighbors
+
+    return np.asarray(nearest_neighbors(source, target), dtype=np.int64)
 
 
 def pointmap_from_q(
