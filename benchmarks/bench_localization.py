@@ -13,7 +13,8 @@ for the variants
 Usage::
 
     SPFC_DATA=/path/to/data python benchmarks/bench_localization.py OUT.json \
-        [--variants full,no-rpart,independent] [--classes dog,cat] [--per-class 2]
+        [--variants full,no-rpart,independent] [--classes dog,cat] [--per-class 2] \
+        [--subset cuts|holes]
 
 The JSON holds every problem's per-part IoUs and timings. The data are research-only: write
 OUT.json outside the repository.
@@ -44,7 +45,7 @@ CLASSES = ["cat", "centaur", "david", "dog", "horse", "michael", "victoria", "wo
 
 def variant_config(name: str) -> SolverConfig:
     cfg = SolverConfig()
-    if name == "default":  # gamma1 = 0 (R_part is opt-in, see SolverConfig)
+    if name == "default":  # gamma1 = 1 (band-limited R_part, see SolverConfig)
         return cfg
     if name in ("full", "rpart"):  # the paper's full objective, with R_part
         return dataclasses.replace(cfg, gamma1=1.0)
@@ -65,6 +66,7 @@ def main() -> None:
     ap.add_argument("--variants", default="full,no-rpart,independent")
     ap.add_argument("--classes", default=",".join(CLASSES))
     ap.add_argument("--per-class", type=int, default=2)
+    ap.add_argument("--subset", default="cuts", choices=["cuts", "holes"])
     ap.add_argument("--data", default=os.environ.get("SPFC_DATA"))
     args = ap.parse_args()
     if not args.data:
@@ -73,7 +75,12 @@ def main() -> None:
     root = Path(args.data) / "shrec16_partial_train"
     probs = list(
         shrec16_multipart(
-            root, "cuts", classes=args.classes.split(","), per_class=args.per_class, m=3, seed=0
+            root,
+            args.subset,
+            classes=args.classes.split(","),
+            per_class=args.per_class,
+            m=3,
+            seed=0,
         )
     )
     report: dict = {"problems": [p.name for p in probs], "variants": {}}

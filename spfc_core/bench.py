@@ -22,8 +22,8 @@ Protocols
 
 Methods (:data:`METHODS`)
 -------------------------
-``spfc`` (the defaults), ``rpart`` (``solver.gamma1 = 1``: with the Hamiltonian part
-regulariser, off by default), ``no-rpart`` (``solver.gamma1 = 0``), ``fspm-independent``
+``spfc`` (the defaults, with the Hamiltonian part regulariser), ``rpart`` (``solver.gamma1 =
+1``, the default weight), ``no-rpart`` (``solver.gamma1 = 0``), ``fspm-independent``
 (``solver.joint = False``, ``gamma1 = 0``), ``wks`` (``solver.descriptors.kind = "wks"``).
 
 Outputs in ``OUTDIR``

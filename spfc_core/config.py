@@ -54,9 +54,10 @@ class SolverConfig:
         Number of Laplacian eigenpairs of every shape.
     gamma1 : float
         Weight of the Hamiltonian part regulariser R_part (0 disables it: "no R_part").
-        Default 0: on shrec16-multipart (m = 3, cuts, 16 problems) γ1 = 1 gave mean IoU 0.793
-        against 0.827 without R_part (it hurts parts under ~10 % of the area; see
-        BENCHMARKS.md), so the term is opt-in until that is fixed.
+        Default 1. On shrec16-multipart (m = 3, cuts, 16 problems) the band-limited R_part
+        (:attr:`HamiltonianConfig.resolve_band`) raised the mean IoU from 0.856 to 0.863;
+        aligning all k_h = 20 eigenvalues in the K = 200 basis had lowered it (0.827 → 0.793),
+        because small parts' eigenvalues lie outside what the basis resolves (BENCHMARKS.md).
     joint : bool
         Solve all parts jointly (partition of unity couples them). False = every part on its own
         (FSPM per part with its own localisation, the paper's baseline).
@@ -94,10 +95,15 @@ class SolverConfig:
         The map's targets are restricted to the current region grown by this many rings.
     reloc_blend : float
         Weight of the descriptor-vote density mixed into the map-image density (0 = map only).
+    reloc_zoomout : bool
+        Upsample each map by a light partial ZoomOut (10 → r_i, subsampled) before taking its
+        image for the re-localisation.
+    reloc_zoomout_step : int
+        ZoomOut growth step of that upsampling.
     """
 
     k: int = 90
-    gamma1: float = 0.0
+    gamma1: float = 1.0
     joint: bool = True
     max_outer: int = 2
     z_maxiter: int = 20
@@ -113,6 +119,8 @@ class SolverConfig:
     reloc_heat_t: float = 0.01
     reloc_rings: int = 3
     reloc_blend: float = 0.0
+    reloc_zoomout: bool = True
+    reloc_zoomout_step: int = 2
     descriptors: DescriptorConfig = field(default_factory=DescriptorConfig)
     data: DataTermConfig = field(default_factory=DataTermConfig)
     hamiltonian: HamiltonianConfig = field(default_factory=HamiltonianConfig)

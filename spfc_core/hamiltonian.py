@@ -99,6 +99,14 @@ class HamiltonianConfig:
         Solver path.
     exact_tol : float
         Lanczos tolerance of the exact path.
+    resolve_band : float
+        Reduced path only: align only the part eigenvalues ``λ_j ≤ resolve_band · λ_K(Y)``
+        (``0`` = all ``k_h``). Rayleigh–Ritz in ``K`` global eigenfunctions cannot resolve a
+        Hamiltonian confined to a small region: measured on SHREC'16 michael (parts of 4 % of
+        the area, K = 200) the reduced μ_j were 35 %–1000 % above the exact ones once
+        ``λ_j > 0.2 λ_K``, against 1–5 % below ``0.6 λ_K`` on parts of 19 %.
+    min_k_h : int
+        A part with fewer resolvable eigenvalues is left unregularised (``R ≡ 0``).
     """
 
     k_h: int = 20
@@ -107,6 +115,8 @@ class HamiltonianConfig:
     basis_size: int = 200
     mode: Literal["reduced", "exact"] = "reduced"
     exact_tol: float = 1e-9
+    resolve_band: float = 0.4
+    min_k_h: int = 3
 
     def __post_init__(self) -> None:
         if self.k_h < 1:
@@ -331,21 +341,39 @@ class PartRegularizer:
                 "part",
                 "Dirichlet eigenvalues must be positive (part without boundary or degenerate?)",
             )
-        self.lam: FloatArray = np.asarray(lam, dtype=np.float64).copy()
-        self.omega: FloatArray = 1.0 / self.lam**2
-        if cfg.tau_reference == "part":
-            ref = float(self.lam[-1])
-        else:
-            ref = float(full.eigenpairs(k)[0][-1])
-        self.tau = float(cfg.tau_factor * ref)
+        lam = np.asarray(lam, dtype=np.float64).copy()
         if cfg.mode == "reduced":
             if basis is None:
                 basis = ReducedHamiltonianBasis(full, cfg.basis_size)
             elif basis.n != self.n:
                 raise InputError("basis", f"basis has {basis.n} vertices, full shape {self.n}")
             self._solver: ReducedHamiltonianBasis | ExactHamiltonianSolver = basis
+            if cfg.resolve_band > 0:
+                k = int(np.count_nonzero(lam <= cfg.resolve_band * basis.evals[-1]))
+                if k < cfg.min_k_h:
+                    k = 0
+                if k < lam.size:
+                    log.info(
+                        "R_part: %d of %d part eigenvalues resolvable by the K=%d basis%s",
+                        k,
+                        lam.size,
+                        basis.K,
+                        " (part left unregularised)" if k == 0 else "",
+                    )
+                lam = lam[:k]
         else:
             self._solver = ExactHamiltonianSolver(full, tol=cfg.exact_tol)
+        #: Number of aligned eigenvalues (``config.k_h``, or fewer in reduced mode).
+        self.k_h = int(lam.size)
+        self.lam: FloatArray = lam
+        self.omega: FloatArray = 1.0 / lam**2
+        if self.k_h == 0:
+            ref = 0.0
+        elif cfg.tau_reference == "part":
+            ref = float(lam[-1])
+        else:
+            ref = float(full.eigenpairs(self.k_h)[0][-1])
+        self.tau = float(cfg.tau_factor * ref)
         self.n_evals = 0
         self.seconds = 0.0
 
@@ -359,7 +387,7 @@ class PartRegularizer:
         """Eigenpairs for a given potential ``V`` (n,): ``mu`` (k_h,), ``Y = S^½ ε`` (n, k_h)."""
         V = _check_z(V, self.n, "V")
         t0 = time.perf_counter()
-        out = self._solver.solve(V, self.config.k_h)
+        out = self._solver.solve(V, self.k_h)
         self.seconds += time.perf_counter() - t0
         self.n_evals += 1
         return out
@@ -367,6 +395,8 @@ class PartRegularizer:
     def eigenvalues(self, z: FloatArray) -> FloatArray:
         """Hamiltonian eigenvalues ``μ`` (k_h,) at ``z`` (n,)."""
         z = _check_z(z, self.n)
+        if self.k_h == 0:
+            return np.zeros(0)
         return self.solve_potential(self.potential(z))[0]
 
     def energy_from_eigenvalues(self, mu: FloatArray) -> float:
@@ -391,6 +421,8 @@ class PartRegularizer:
             ``∂R/∂z_v = -(τ/2)(1 - tanh^2 z_v) Σ_j 2 ω_j (μ_j - λ_j) S_vv ε_j(v)^2``.
         """
         z = _check_z(z, self.n)
+        if self.k_h == 0:
+            return 0.0, np.zeros(self.n)
         th = np.tanh(z)
         V = 0.5 * self.tau * (1.0 - th)
         mu, Y = self.solve_potential(V)

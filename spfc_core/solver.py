@@ -219,7 +219,7 @@ def proposal_Z(state: SolverState, G: NDArray, F: list[NDArray], cfg: SolverConf
     return _masks_to_Z(masks, cfg.init_z)
 
 
-def relocalised_Z(state: SolverState, cfg: SolverConfig) -> NDArray:
+def relocalised_Z(state: SolverState, cfg: SolverConfig, cancel=None) -> NDArray:
     """Z from the image of the current point maps (PFM re-initialises its v-step from the
     indicator transported by the current map; this is the sharp, point-map version): every
     part's nearest-neighbour map into its current region grown by ``reloc_rings``, its
@@ -235,6 +235,8 @@ def relocalised_Z(state: SolverState, cfg: SolverConfig) -> NDArray:
         p2p = pointmap_from_q(
             state.Q[i], state.evecs_parts[i], state.evecs_full, state.r[i], target_mask=region
         )
+        if cfg.reloc_zoomout:
+            p2p = _upsampled_map(state, i, p2p, region, cfg, cancel)
         scores.append(
             map_density(full, part, p2p, state.evals_full, state.evecs_full, cfg.reloc_heat_t)
         )
@@ -245,6 +247,43 @@ def relocalised_Z(state: SolverState, cfg: SolverConfig) -> NDArray:
         scores, np.array([p.area for p in state.parts]), full.mass, joint=cfg.joint
     )
     return _masks_to_Z(masks, cfg.init_z)
+
+
+def _upsampled_map(
+    state: SolverState,
+    i: int,
+    p2p: NDArray,
+    region: NDArray | None,
+    cfg: SolverConfig,
+    cancel=None,
+) -> NDArray:
+    """A light, subsampled partial ZoomOut of part ``i``'s map up to ``k_end = r_i`` (the
+    nearest neighbour in the r_i-dimensional Q basis is noisy near the part's boundary)."""
+    from .zoomout import ZoomOutConfig, zoomout
+
+    zcfg = ZoomOutConfig(
+        k0=min(10, state.r[i]),
+        k_end=state.r[i],
+        step=cfg.reloc_zoomout_step,
+        n_final_full=1,
+        n_extra_final=0,
+        seed=cfg.seed,
+    )
+    part = state.parts[i]
+    res = zoomout(
+        state.evecs_parts[i],
+        part.mass,
+        state.evecs_full,
+        state.full.mass,
+        init_p2p=p2p,
+        r=state.r[i],
+        k=state.evecs_full.shape[1],
+        config=zcfg,
+        target_mask=region,
+        evals_part=state.evals_parts[i],
+        cancel=cancel,
+    )
+    return res.p2p
 
 
 def _initial_Z(state: SolverState, A: list[NDArray], init: str) -> NDArray:
@@ -380,6 +419,9 @@ def solve(
     reporter.emit("setup", message="eigen-decompositions")
     full_n, parts_n, scale = normalize_together(full, parts)
     k = cfg.k
+    if cfg.gamma1 > 0 and cfg.hamiltonian.mode == "reduced":
+        # one eigen-solve serves both: the reduced Hamiltonian basis and the first k pairs
+        full_n.eigenpairs(max(k, cfg.hamiltonian.basis_size))
     evals_full, evecs_full = full_n.eigenpairs(k)
     eig_parts = []
     for p in parts_n:
@@ -453,7 +495,7 @@ def solve(
     for outer in range(1, cfg.max_outer + 1):
         tz = time.perf_counter()
         if cfg.relocalise:
-            state.Z = relocalised_Z(state, cfg)
+            state.Z = relocalised_Z(state, cfg, cancel=reporter.cancelled)
             state.etas = eta_of(state.Z)
         terms = _z_step(state, A, G, cfg, regularizers, segmentation, reporter, outer)
         tq = time.perf_counter()

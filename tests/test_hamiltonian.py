@@ -65,7 +65,7 @@ def _fd_check(reg: PartRegularizer, z: np.ndarray, seed: int = 1, h: float = 1e-
 
 @pytest.mark.parametrize("mode", ["reduced", "exact"])
 def test_gradient_matches_finite_differences(full, part, mode):
-    cfg = HamiltonianConfig(k_h=6, basis_size=60, mode=mode, exact_tol=1e-13)
+    cfg = HamiltonianConfig(k_h=6, basis_size=60, mode=mode, exact_tol=1e-13, resolve_band=0)
     reg = PartRegularizer(full, part, cfg)
     z = 1.5 * np.sin(3.0 * full.vertices[:, 0]) + 0.3 * np.cos(5.0 * full.vertices[:, 1])
     assert _fd_check(reg, z) < 1e-4
@@ -73,7 +73,7 @@ def test_gradient_matches_finite_differences(full, part, mode):
 
 def test_gradient_sign_convention(full, part):
     """V ≈ 0 where z is large (η ≈ 1) and V ≈ τ where z is very negative."""
-    reg = PartRegularizer(full, part, HamiltonianConfig(k_h=4, basis_size=30))
+    reg = PartRegularizer(full, part, HamiltonianConfig(k_h=4, basis_size=30, resolve_band=0))
     V = reg.potential(np.r_[np.full(3, 20.0), np.full(full.n_vertices - 3, -20.0)])
     assert np.allclose(V[:3], 0.0)
     assert np.allclose(V[3:], reg.tau)
@@ -82,7 +82,9 @@ def test_gradient_sign_convention(full, part):
 @pytest.mark.parametrize("mode", ["reduced", "exact"])
 def test_zero_potential_gives_laplacian_spectrum(full, part, mode):
     k = 8
-    reg = PartRegularizer(full, part, HamiltonianConfig(k_h=k, basis_size=40, mode=mode))
+    reg = PartRegularizer(
+        full, part, HamiltonianConfig(k_h=k, basis_size=40, mode=mode, resolve_band=0)
+    )
     mu = reg.eigenvalues(np.full(full.n_vertices, 30.0))  # tanh(30) == 1 -> V == 0
     lam_y, _ = full.eigenpairs(k)
     assert np.allclose(mu, lam_y, rtol=1e-7, atol=1e-7 * lam_y[-1])
@@ -113,7 +115,7 @@ def test_reduced_is_upper_bound_and_converges(full, part):
     mu_e = exact.eigenvalues(z)
     errs = []
     for K in (20, 80, full.n_vertices - 2):
-        red = PartRegularizer(full, part, HamiltonianConfig(k_h=k, basis_size=K))
+        red = PartRegularizer(full, part, HamiltonianConfig(k_h=k, basis_size=K, resolve_band=0))
         mu_r = red.eigenvalues(z)
         assert np.all(mu_r >= mu_e * (1 - 1e-9))  # Rayleigh–Ritz upper bound
         errs.append(np.max((mu_r - mu_e) / mu_e))
@@ -125,7 +127,7 @@ def test_reduced_is_upper_bound_and_converges(full, part):
 
 @pytest.mark.parametrize("mode", ["reduced", "exact"])
 def test_scale_invariance(full, part, mode):
-    cfg = HamiltonianConfig(k_h=6, basis_size=50, mode=mode, exact_tol=1e-12)
+    cfg = HamiltonianConfig(k_h=6, basis_size=50, mode=mode, exact_tol=1e-12, resolve_band=0)
     z = np.sin(7.0 * full.vertices[:, 0] + 2.0 * full.vertices[:, 1])
     r1 = PartRegularizer(full, part, cfg)
     r10 = PartRegularizer(full.scaled(10.0), part.scaled(10.0), cfg)
@@ -139,16 +141,18 @@ def test_scale_invariance(full, part, mode):
 
 def test_tau_reference_full(full, part):
     reg = PartRegularizer(
-        full, part, HamiltonianConfig(k_h=5, basis_size=30, tau_reference="full", tau_factor=8)
+        full,
+        part,
+        HamiltonianConfig(k_h=5, basis_size=30, tau_reference="full", tau_factor=8, resolve_band=0),
     )
     assert reg.tau == pytest.approx(8 * full.eigenpairs(5)[0][-1])
-    reg_p = PartRegularizer(full, part, HamiltonianConfig(k_h=5, basis_size=30))
+    reg_p = PartRegularizer(full, part, HamiltonianConfig(k_h=5, basis_size=30, resolve_band=0))
     assert reg_p.tau == pytest.approx(8 * part.dirichlet_eigenpairs(5)[0][-1])
 
 
 def test_set_shares_basis_and_sums(full, part):
     other, _ = full.submesh(full.vertices[:, 0] > 0.5)
-    cfg = HamiltonianConfig(k_h=4, basis_size=30)
+    cfg = HamiltonianConfig(k_h=4, basis_size=30, resolve_band=0)
     rs = PartRegularizerSet(full, [part, other], cfg)
     assert rs.regularizers[0]._solver is rs.regularizers[1]._solver
     Z = np.vstack([np.sin(5 * full.vertices[:, 0]), np.cos(5 * full.vertices[:, 0])])
@@ -162,7 +166,7 @@ def test_set_shares_basis_and_sums(full, part):
 
 
 def test_input_errors(full, part):
-    reg = PartRegularizer(full, part, HamiltonianConfig(k_h=4, basis_size=30))
+    reg = PartRegularizer(full, part, HamiltonianConfig(k_h=4, basis_size=30, resolve_band=0))
     with pytest.raises(InputError, match=r"\(570,\)"):
         reg.energy_and_grad(np.zeros(10))
     with pytest.raises(InputError, match="NaN"):
@@ -170,7 +174,7 @@ def test_input_errors(full, part):
     with pytest.raises(InputError, match="mode"):
         HamiltonianConfig(mode="fast")
     with pytest.raises(InputError, match="basis_size"):
-        HamiltonianConfig(k_h=20, basis_size=10)
+        HamiltonianConfig(k_h=20, basis_size=10, resolve_band=0)
     with pytest.raises(InputError, match="basis_size"):
         ReducedHamiltonianBasis(full, 10_000)
 
@@ -181,7 +185,7 @@ def test_localization_aligns_spectrum(full, part):
     (It does not identify the region on this mirror-symmetric rectangle: R alone is
     under-determined, k_h equations for n unknowns; see the benchmark for real shapes.)
     """
-    cfg = HamiltonianConfig(k_h=8, basis_size=100)
+    cfg = HamiltonianConfig(k_h=8, basis_size=100, resolve_band=0)
     reg = PartRegularizer(full, part, cfg)
     e0 = reg.energy(np.full(full.n_vertices, 2.0))
     res = localize_by_spectrum(full, part, cfg, maxiter=150, return_info=True)
@@ -220,9 +224,41 @@ def test_reduced_vs_exact_on_shrec16_cut():
     region = cKDTree(pts).query(full.vertices)[0] < h
     z = np.where(region, 30.0, -30.0)
     exact = PartRegularizer(full, parts[0], HamiltonianConfig(mode="exact"))
-    red = PartRegularizer(full, parts[0], HamiltonianConfig(basis_size=200))
+    red = PartRegularizer(full, parts[0], HamiltonianConfig(basis_size=200, resolve_band=0))
     mu_e, mu_r = exact.eigenvalues(z), red.eigenvalues(z)
     assert np.all(mu_r >= mu_e * (1 - 1e-8))
     assert np.max((mu_r - mu_e) / mu_e) < 0.05  # measured 0.032
     # the gt region nearly aligns the spectra; the all-ones indicator does not
     assert exact.energy_from_eigenvalues(mu_e) < 0.1 * exact.energy(np.full(full.n_vertices, 30.0))
+
+
+def test_reduced_path_aligns_only_resolvable_eigenvalues(full):
+    """Small part, small basis: only λ_j ≤ band · λ_K(Y) are aligned, and those are accurate."""
+    part, kept = full.submesh((full.vertices[:, 0] > 0.55) & (full.vertices[:, 1] > 0.2))
+    cfg = HamiltonianConfig(k_h=8, basis_size=40, resolve_band=0.4, min_k_h=1)
+    red = PartRegularizer(full, part, cfg)
+    lam_d = part.dirichlet_eigenpairs(8)[0]
+    lam_k = full.eigenpairs(40)[0][-1]
+    expected = int(np.count_nonzero(lam_d <= 0.4 * lam_k))
+    assert 1 <= expected < 8  # the test needs a part the basis only partly resolves
+    assert red.k_h == expected and red.lam.shape == (expected,)
+    assert red.tau == pytest.approx(8 * lam_d[expected - 1])
+    inside = np.zeros(full.n_vertices, dtype=bool)
+    inside[kept] = True
+    z = np.where(inside, 3.0, -3.0)
+    exact = PartRegularizer(full, part, HamiltonianConfig(k_h=expected, mode="exact"))
+    exact.tau = red.tau
+    mu_r, mu_e = red.eigenvalues(z), exact.eigenvalues(z)
+    assert np.max((mu_r - mu_e) / mu_e) < 0.3
+    e, g = red.energy_and_grad(z)
+    assert np.isfinite(e) and g.shape == (full.n_vertices,)
+
+
+def test_unresolvable_part_is_left_unregularised(full):
+    part, _ = full.submesh((full.vertices[:, 0] > 0.6) & (full.vertices[:, 1] > 0.3))
+    cfg = HamiltonianConfig(k_h=8, basis_size=10, resolve_band=0.05, min_k_h=3)
+    red = PartRegularizer(full, part, cfg)
+    assert red.k_h == 0 and red.tau == 0.0
+    e, g = red.energy_and_grad(np.zeros(full.n_vertices))
+    assert e == 0.0 and not g.any()
+    assert red.eigenvalues(np.zeros(full.n_vertices)).shape == (0,)
