@@ -56,35 +56,58 @@ def _cmd_info(args: argparse.Namespace) -> int:
 
 
 class _Progress:
-    """tqdm progress on stderr fed by pipeline snapshots (a no-op with ``quiet``)."""
+    """tqdm progress on stderr fed by pipeline snapshots (a no-op with ``quiet``).
 
-    def __init__(self, quiet: bool, desc: str = "spfc"):
+    The bar counts milestones, ``1 + max_outer`` solver iterations (the initialisation and
+    every outer iteration of Algorithm 1) and one per refined part, and shows the current
+    stage's message; an early stop of the solver jumps ahead when refinement starts.
+    """
+
+    def __init__(self, quiet: bool, n_solver: int, n_parts: int, desc: str = "spfc"):
         self.bar = None
+        self.n_solver = int(n_solver)
+        self._seen: set[tuple] = set()
         if not quiet:
             from tqdm import tqdm
 
             self.bar = tqdm(
-                total=None,
+                total=self.n_solver + int(n_parts),
                 desc=desc,
                 unit="step",
                 file=sys.stderr,
                 dynamic_ncols=True,
                 leave=False,
                 mininterval=0.5,
+                bar_format="{desc}: {n_fmt}/{total_fmt} |{bar}| {elapsed} {postfix}",
             )
+
+    def _milestones(self, snap) -> int:
+        if snap.stage == "solver":
+            self._seen.add(("solver", snap.outer))
+        elif snap.stage == "zoomout":
+            # ZoomOut steps carry the part in ``inner``; ICP reports one snapshot per part
+            self._seen.add(("part", snap.inner or snap.outer))
+        n_parts = sum(1 for key in self._seen if key[0] == "part")
+        n_solver = self.n_solver if n_parts else len(self._seen) - n_parts
+        # a part counts once its refinement has finished (the next one started, or "done")
+        done_parts = max(n_parts - 1, 0) if snap.stage != "done" else n_parts
+        return min(n_solver, self.n_solver) + done_parts
 
     def __call__(self, snap) -> None:
         if self.bar is None:
             return
+        n = self._milestones(snap)
         self.bar.set_description(snap.stage, refresh=False)
-        post = {"outer": snap.outer}
+        post = {}
         if snap.energies:
             key = "total" if "total" in snap.energies else next(iter(snap.energies))
             post[key] = f"{snap.energies[key]:.4g}"
         if snap.k_full:
             post["k"] = snap.k_full
+        if snap.message:
+            post["at"] = snap.message[:48]
         self.bar.set_postfix(post, refresh=False)
-        self.bar.update(1)
+        self.bar.update(n - self.bar.n)
 
     def close(self) -> None:
         if self.bar is not None:
@@ -107,7 +130,7 @@ def _run_match(full, parts, cfg, quiet: bool):
     from .errors import Cancelled
     from .pipeline import match
 
-    bar = _Progress(quiet)
+    bar = _Progress(quiet, 1 + cfg.solver.max_outer, len(parts))
     try:
         return match(full, parts, cfg, callback=bar)
     except Cancelled:

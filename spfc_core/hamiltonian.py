@@ -192,6 +192,7 @@ class ReducedHamiltonianBasis:
         self.evals: FloatArray = np.asarray(evals, dtype=np.float64)
         #: (n, K) Fortran-ordered ``S^½ Φ_K``.
         self.B: FloatArray = np.asfortranarray(evecs * np.sqrt(full.mass)[:, None])
+        self._W: FloatArray | None = None
         log.debug(
             "reduced Hamiltonian basis K=%d on %d vertices in %.2f s",
             self.K,
@@ -217,7 +218,9 @@ class ReducedHamiltonianBasis:
         """
         if k > self.K:
             raise InputError("k", f"k = {k} exceeds the reduced basis size K = {self.K}")
-        W = self.B * np.sqrt(np.maximum(V, 0.0))[:, None]
+        if self._W is None:
+            self._W = np.empty_like(self.B)  # reused: one (n, K) buffer per basis
+        W = np.multiply(self.B, np.sqrt(np.maximum(V, 0.0))[:, None], out=self._W)
         H = dsyrk(1.0, W, trans=1, lower=0)
         H[np.diag_indices(self.K)] += self.evals
         mu, C = la.eigh(

@@ -9,11 +9,12 @@ Schedule (defaults, :class:`~spfc_core.config.SolverConfig`)
 1. Initial indicators without ground truth: descriptor-vote region proposals
    (:mod:`spfc_core.proposals`; ``init="proposal"``), binary ±``init_z``.
 2. First Q-step (MADMM, full budget) on the proposal.
-3. ``max_outer`` times: re-localise (the image of each part's current nearest-neighbour map,
-   restricted to its region grown by 3 rings, heat-smoothed, competitive area-capped
-   assignment — the sharp version of PFM's "restart the v-step from the transported
-   indicator"), then the joint z-step (L-BFGS-B, ``z_maxiter``), then a warm-started Q-step
-   with ``q_maxiter_warm`` MADMM iterations.
+3. ``max_outer`` times: re-localise (the image of each part's current map — nearest
+   neighbour in the Q basis, restricted to its region grown by 3 rings, upsampled by a light
+   partial ZoomOut 10 → r_i — heat-smoothed, competitive area-capped assignment: the sharp
+   version of PFM's "restart the v-step from the transported indicator"), then the joint
+   z-step (L-BFGS-B, ``z_maxiter``; data term, band-limited R_part, segmentation terms), then
+   a warm-started Q-step with ``q_maxiter_warm`` MADMM iterations.
 
 Why (measured on SHREC'16 cuts m = 3, 8 classes × 2 shapes + the demo; IoU of {η > 0.5}):
 the transported constant function (old default) gave demo IoU ≈ 0.70 and the z-step did not
@@ -24,6 +25,10 @@ SHOT radius 0.025 / 0.035 / 0.08 of sqrt(area): 0.72 / 0.76 / 0.77 vs 0.79 at 0.
 Re-localising from the point map lifted the hard subset (demo, michael, dog 2, cat 1,
 victoria 2) from 0.63 to 0.68 and the demo from 0.69 to 0.88. Mixing the descriptor-vote
 density into the map density (``reloc_blend`` 0.5) was worse (0.66 on the same subset).
+On the 16 problems (no R_part): re-localising from the ZoomOut-upsampled map instead of the
+raw nearest-neighbour map raised the mean IoU from 0.827 to 0.856 (``reloc_zoomout``); a
+third outer iteration added 0.001 at twice the z-step time. With R_part limited to the
+eigenvalues the reduced basis resolves: 0.863 (R_part on all k_h = 20 eigenvalues: 0.820).
 """
 
 from __future__ import annotations

@@ -334,3 +334,32 @@ def test_make_multipart_writes_pieces_and_maps(tmp_path, capsys):
         total += part.n_vertices
     assert total >= src.n_vertices
     assert "part_1.off" in capsys.readouterr().out
+
+
+def test_progress_bar_counts_milestones(capsys):
+    from spfc_core.cli import _Progress
+    from spfc_core.progress import Snapshot
+
+    bar = _Progress(quiet=False, n_solver=3, n_parts=2)
+    seen = []
+    for snap in [
+        Snapshot("setup", message="eigen-decompositions"),
+        Snapshot("q-step", inner=4),
+        Snapshot("solver", outer=0),
+        Snapshot("z-step", outer=1, inner=3),
+        Snapshot("z-step", outer=1, inner=4),
+        Snapshot("solver", outer=1),
+        # the solver stopped early (tolerance): refinement starts
+        Snapshot("zoomout", outer=0, inner=1, k_full=20),
+        Snapshot("zoomout", outer=5, inner=1, k_full=40),
+        Snapshot("zoomout", outer=0, inner=2, k_full=20),
+        Snapshot("done", outer=2),
+    ]:
+        bar(snap)
+        seen.append(bar.bar.n)
+    assert seen == [0, 0, 1, 1, 1, 2, 3, 3, 4, 5]
+    assert bar.bar.total == 5
+    bar.close()
+    quiet = _Progress(quiet=True, n_solver=3, n_parts=2)
+    quiet(Snapshot("solver"))  # no bar, no error
+    assert quiet.bar is None
