@@ -9,10 +9,14 @@ Default: a 10,242-vertex icosphere (full) and 3 caps of it (parts), a history of
 η frames (3 parts × n_full, float16) plus 20 ZoomOut map frames, then the time of one
 animation frame in each mode (η; colour transfer; texture transfer), as shown by the app's
 :class:`~spfc_gui.display.Display` with rendering included (median over ``--repeat`` frames).
+``--no-culling`` turns off the back-face culling of closed shapes (the full view) for an A/B.
 
-``--match`` runs the real pipeline on the bundled demo (``fast_test_config``) in the app's
-worker thread and reports the longest gap of a 5 ms GUI-thread heartbeat timer: the longest
-time the GUI thread was blocked.
+``--match`` runs the real pipeline on the bundled demo (``fast_test_config``) as the app does
+(a solver child process driven by the worker thread; ``--in-process`` runs it in the worker
+thread, the old way) and reports the gaps of a 5 ms GUI-thread heartbeat timer (the longest
+time the GUI thread was blocked), the time from the Match click to the first solver snapshot
+and to the first η frame shown, the child's start-up time, and the time from a cancel to the
+worker's end (``--cancel-after S``: cancel S seconds after the first η frame instead).
 """
 
 from __future__ import annotations
@@ -93,6 +97,10 @@ def _time_frames(app, window, indices, repeat: int) -> str:
 def bench_frames(args) -> None:
     full, parts = _problem(args.subdivisions)
     app, window = _window(full, parts, args.settings)
+    if args.no_culling:  # the views before back-face culling of closed shapes
+        for view in window.shape_views:
+            view.plotter.actors["shape"].prop.culling = "none"
+    print(f"back-face culling: {[v.culling and not args.no_culling for v in window.shape_views]}")
     _fill_history(window, full, parts, args.frames)
     h = window.history
     eta_idx = [i for i in range(len(h)) if not h[i].is_map]
@@ -117,7 +125,7 @@ def bench_frames(args) -> None:
 
 
 def bench_match(args) -> None:
-    from PySide6.QtCore import QTimer
+    from PySide6.QtCore import Qt, QTimer
 
     from spfc_core.datasets import load_ground_truth
     from spfc_core.demo import demo_paths
@@ -131,34 +139,84 @@ def bench_match(args) -> None:
     window.params.reset_defaults()
     for i, (gt_p, part) in enumerate(zip(gt_ps, shapes[1:], strict=True)):
         window.model.set_ground_truth(i, load_ground_truth(gt_p, shapes[0], part))
-    gaps, last = [], [time.perf_counter()]
+    gaps, last = [], [time.perf_counter(), time.thread_time(), time.process_time()]
+    long_gaps: list[tuple] = []  # (end time, gap, GUI-thread CPU, process CPU, last stage)
+    stage = ["start"]
 
     def beat() -> None:
-        now = time.perf_counter()
+        now, cpu, proc = time.perf_counter(), time.thread_time(), time.process_time()
         gaps.append(now - last[0])
-        last[0] = now
+        if gaps[-1] > 0.1 and len(gaps) > 1:
+            long_gaps.append((now, gaps[-1], cpu - last[1], proc - last[2], stage[0]))
+        last[:] = [now, cpu, proc]
 
     timer = QTimer()
     timer.setInterval(5)
     timer.timeout.connect(beat)
     ended = []
     window.run_ended.connect(ended.append)
+    if args.in_process:
+        import functools
+
+        import spfc_gui.main_window as mw
+
+        mw.MatchWorker = functools.partial(mw.MatchWorker, in_process=True)
+    first: dict[str, float] = {}
+
+    def on_snapshot(snap) -> None:  # GUI thread (queued), as the window sees it
+        now = time.perf_counter()
+        stage[0] = snap.stage
+        first.setdefault("snapshot", now)
+        if snap.eta is not None:
+            first.setdefault("eta", now)
+
     t0 = time.perf_counter()
     window.start_match()
+    worker = window.worker
+    worker.snapshot.connect(on_snapshot)
+    cancelled_at, done_at = [], []
+    worker.done.connect(
+        lambda: done_at.append(time.perf_counter()), Qt.ConnectionType.DirectConnection
+    )
     timer.start()
     while not ended:
         app.processEvents()
+        if args.cancel_after is not None and not cancelled_at and "eta" in first:
+            if time.perf_counter() - first["eta"] >= args.cancel_after:
+                cancelled_at.append(time.perf_counter())
+                window.cancel_match()
         time.sleep(0.001)
     timer.stop()
     g = np.array(gaps[1:]) * 1e3
+    mode = "in the worker thread" if args.in_process else "in a child process"
     print(
-        f"match on the demo ({ended[0]}) in {time.perf_counter() - t0:.1f} s, "
+        f"match on the demo {mode} ({ended[0]}) in {time.perf_counter() - t0:.1f} s, "
         f"{len(window.history)} frames recorded"
     )
     print(
         f"GUI heartbeat gaps: median {np.median(g):.1f} ms, p99 {np.percentile(g, 99):.1f} ms, "
         f"max {g.max():.1f} ms, {int((g > 100).sum())} gaps > 100 ms"
     )
+    info = worker.child_info
+    startup = f", child start-up {info['startup_s']:.2f} s" if "startup_s" in info else ""
+    print(
+        f"Match click -> first solver snapshot {first.get('snapshot', np.nan) - t0:.2f} s, "
+        f"-> first eta frame {first.get('eta', np.nan) - t0:.2f} s{startup}"
+    )
+    if "snapshots_in" in info:
+        print(
+            f"child: {info['snapshots_in']} snapshots, {info['snapshots_out']} sent after "
+            f"throttling, GUI modules loaded {info['gui_modules']}, "
+            f"max RSS {info.get('max_rss_mib', np.nan):.0f} MiB"
+        )
+    if cancelled_at:
+        print(f"cancel -> worker done {done_at[0] - cancelled_at[0]:.2f} s")
+    if args.gaps:
+        for end, gap, cpu, proc, st in long_gaps:
+            print(
+                f"  gap {gap * 1e3:6.0f} ms ending at {end - t0:6.2f} s: GUI thread CPU "
+                f"{cpu * 1e3:4.0f} ms, GUI process CPU {proc * 1e3:4.0f} ms (stage {st})"
+            )
     window.close()
 
 
@@ -168,6 +226,10 @@ def main() -> None:
     parser.add_argument("--subdivisions", type=int, default=5, help="icosphere level (5: 10k)")
     parser.add_argument("--repeat", type=int, default=40)
     parser.add_argument("--match", action="store_true")
+    parser.add_argument("--no-culling", action="store_true", help="frames without culling")
+    parser.add_argument("--in-process", action="store_true", help="--match in the worker thread")
+    parser.add_argument("--cancel-after", type=float, default=None, help="--match: cancel")
+    parser.add_argument("--gaps", action="store_true", help="--match: list gaps > 100 ms")
     parser.add_argument("--settings", default="/tmp/spfc_bench_gui_settings.ini")
     args = parser.parse_args()
     if args.match:

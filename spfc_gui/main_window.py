@@ -3,7 +3,8 @@
 The window owns a :class:`~spfc_gui.model.ProblemModel` and observes it; loading goes through
 :func:`~spfc_gui.model.load_shapes` (that is, :func:`spfc_core.load_mesh`) and every failure is
 reported in a message box, never as a traceback. A run of :func:`spfc_core.pipeline.match`
-happens in a :class:`~spfc_gui.worker.MatchWorker` thread; its snapshots are recorded in a
+happens in a child process driven by a :class:`~spfc_gui.worker.MatchWorker` thread (the GUI
+thread keeps the GIL); its snapshots are recorded in a
 :class:`~spfc_gui.history.History` and shown by a :class:`~spfc_gui.display.Display` at most
 every :data:`LIVE_INTERVAL_MS`.
 """
@@ -49,7 +50,7 @@ from .model import ProblemModel, load_shapes
 from .params import ParametersPanel, make_settings
 from .timeline import Timeline
 from .views import CameraLink, PartsGrid, ShapeView
-from .worker import MatchWorker, RunOutput, start_worker
+from .worker import STARTING_MESSAGE, MatchWorker, RunOutput, start_worker
 
 log = logging.getLogger(__name__)
 
@@ -558,6 +559,8 @@ class MainWindow(QMainWindow):
         self.worker = MatchWorker(full, parts, config, self.model.gts)
         self._connect_worker(self.worker)
         self._set_running(True)
+        self.progress.setFormat(STARTING_MESSAGE)
+        self.stage_label.setText(STARTING_MESSAGE)
         self.thread = start_worker(self.worker, self._on_thread_finished)
         self._live_timer.setInterval(LIVE_INTERVAL_MS)
         self._live_timer.start()
@@ -610,8 +613,15 @@ class MainWindow(QMainWindow):
 
     def _show_progress(self, snap: Snapshot, label: str) -> None:
         cfg = self.worker.config if self.worker is not None else None
-        self.progress.setValue(int(1000 * _progress_fraction(snap, cfg)))
-        self.progress.setFormat(f"{snap.stage} · %p%")
+        # QProgressBar.setValue repaints synchronously, and with the views' QOpenGLWidgets a
+        # repaint composites the whole window (about 25 ms on software GL) once per snapshot:
+        # disable updates around it so that it becomes one ordinary, coalesced update
+        self.progress.setUpdatesEnabled(False)
+        try:
+            self.progress.setValue(int(1000 * _progress_fraction(snap, cfg)))
+            self.progress.setFormat(f"{snap.stage} · %p%")
+        finally:
+            self.progress.setUpdatesEnabled(True)
         energy = snap.energies.get("total") if snap.energies else None
         extra = f" · E = {energy:.4g}" if energy is not None else ""
         self.stage_label.setText(f"{label}{extra}\n{snap.message}".strip())
@@ -929,7 +939,12 @@ class MainWindow(QMainWindow):
         self.parts_grid.close_plotters()
 
     def _stop_worker(self) -> None:
-        """Cancel the run and wait for its thread (never terminate it: that can crash)."""
+        """Cancel the run and wait for its thread (never terminate it: that can crash).
+
+        The worker kills a solver process that has not stopped
+        :data:`~spfc_gui.worker.CANCEL_KILL_S` after the cancel, so the wait is bounded
+        (normally < 0.5 s).
+        """
         if self.thread is None:
             return
         self.worker.cancel()

@@ -1,128 +1,68 @@
-"""The match worker: :func:`spfc_core.pipeline.match` (and the evaluation) in a ``QThread``.
+"""The match worker: a ``QThread`` that runs the match in a child process and emits signals.
 
-The worker never touches Qt widgets or VTK. It forwards each solver
-:class:`~spfc_core.progress.Snapshot` (whose arrays are already copies) through a queued
-signal, and at the end emits a :class:`RunOutput` with the result and, when ground truth is
-given, the evaluation (geodesic errors, IoU, cumulative curves). Cancellation is cooperative:
-:meth:`MatchWorker.cancel` sets the :class:`threading.Event` passed to the solver as
-``cancel``.
+By default :class:`MatchWorker` runs :func:`spfc_core.pipeline.match` and the ground-truth
+evaluation in a separate Python process (:class:`~spfc_gui.solver_process.SolverProcess`),
+so that numpy / scipy / numba code holding the GIL cannot block the GUI thread. The worker's
+thread only waits on the child's message queue (``get(timeout=0.1)``, which releases the GIL)
+and re-emits each :class:`~spfc_core.progress.Snapshot` and the final :class:`RunOutput`.
+
+Cancellation: :meth:`MatchWorker.cancel` tells the child (it stops at the solver's next
+cooperative check, within about 0.2 s); a child that has not ended :data:`CANCEL_KILL_S`
+seconds after the cancel is killed. A child that dies without a final message (killed,
+segfault) ends the run with ``failed``. The child is always reaped before ``done``.
+
+``in_process=True`` runs the same code in the worker thread instead (the old behaviour; for
+debugging and tests only, it blocks the GUI thread through the GIL).
 """
 
 from __future__ import annotations
 
+import logging
 import threading
-import traceback
-from collections.abc import Sequence
-from dataclasses import dataclass, field
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
 
-import numpy as np
-from numpy.typing import NDArray
 from PySide6.QtCore import QObject, Qt, QThread, Signal, Slot
 
-from spfc_core import Cancelled, Shape, SPFCError
-from spfc_core import pipeline as _pipeline
+from spfc_core import Cancelled, Shape
 from spfc_core.config import MatchConfig
 from spfc_core.datasets import GroundTruth
-from spfc_core.pipeline import MatchResult
-from spfc_core.progress import Snapshot
 
+from .solver_process import (
+    PartEvaluation,
+    RunOutput,
+    SolverProcess,
+    evaluate_result,
+    failure_message,
+    make_job,
+    run_match,
+)
 
-@dataclass
-class PartEvaluation:
-    """Evaluation of one part against its ground truth.
+__all__ = [
+    "CANCEL_KILL_S",
+    "MatchWorker",
+    "PartEvaluation",
+    "RunOutput",
+    "STARTING_MESSAGE",
+    "evaluate_result",
+    "start_worker",
+]
 
-    Attributes
-    ----------
-    iou : float
-        Area-weighted IoU of ``{η_i > 0.5}`` with the ground-truth region.
-    errors : (n_part,) float64 ndarray
-        Geodesic error per part vertex (``nan`` not evaluated, ``inf`` unmatched).
-    summary : dict
-        The part's row of :func:`spfc_core.export.evaluate_result` (``mean_geodesic_error``,
-        ``frac_below_0.05``, ``frac_below_0.075``, ``curve``...).
-    gt_mask : (n_full,) bool ndarray
-        Ground-truth region on the full shape.
-    pred_mask : (n_full,) bool ndarray
-        Predicted region ``{η_i > 0.5}``.
-    """
+log = logging.getLogger(__name__)
 
-    iou: float
-    errors: NDArray[np.float64]
-    summary: dict
-    gt_mask: NDArray[np.bool_]
-    pred_mask: NDArray[np.bool_]
+CANCEL_KILL_S = 0.8
+"""Seconds after :meth:`MatchWorker.cancel` before a child that has not ended is killed. The
+child polls the cancel flag at least every 0.2 s of its compute, but it runs at a lower
+priority (:data:`~spfc_gui.solver_process.CHILD_NICE`): beside other busy processes its 0.2 s
+can take seconds of wall time (measured 2.3 s at load 5 on 2 cores), and the issue asks for
+about 1 s. Killing is safe: the child writes no files and the GUI discards its partial run."""
 
+POLL_S = 0.1
+"""The worker thread's wait on the child's messages."""
 
-@dataclass
-class RunOutput:
-    """What a finished run hands to the GUI thread.
-
-    Attributes
-    ----------
-    result : MatchResult
-    evaluation : list of PartEvaluation or None
-        One entry per part (``None`` without ground truth).
-    thresholds : (t,) ndarray or None
-        Thresholds of the cumulative curves.
-    report : dict or None
-        :func:`spfc_core.export.evaluate_result` (what ``report.json`` records); passed on to
-        the exporter so that it does not evaluate again.
-    """
-
-    result: MatchResult
-    evaluation: list[PartEvaluation | None] = field(default_factory=list)
-    thresholds: NDArray[np.float64] | None = None
-    report: dict | None = None
-
-
-def evaluate_result(
-    full: Shape,
-    parts: Sequence[Shape],
-    result: MatchResult,
-    gts: Sequence[GroundTruth | None],
-    cancel: threading.Event | None = None,
-) -> tuple[list[PartEvaluation | None], dict]:
-    """Evaluate every part that has ground truth.
-
-    Per-vertex errors come first (cancellable, they fill the evaluator's distance cache), then
-    :func:`spfc_core.export.evaluate_result` reuses the cached rows, so the table and
-    ``report.json`` show the same numbers.
-
-    Returns
-    -------
-    evaluation : list of PartEvaluation or None
-    report : dict
-        :func:`spfc_core.export.evaluate_result`.
-    """
-    from spfc_core.evaluate import GeodesicEvaluator, gt_region
-    from spfc_core.export import evaluate_result as report_evaluation
-
-    evaluator = GeodesicEvaluator(full)
-    cancel_fn = cancel.is_set if cancel is not None else None
-    maps = [
-        g.vertex_map if g is not None else np.full(p.n_vertices, -1, np.int64)
-        for g, p in zip(gts, parts, strict=True)
-    ]
-    errors = [
-        evaluator.errors(r.p2p, m, cancel=cancel_fn) if g is not None else None
-        for r, m, g in zip(result.parts, maps, gts, strict=True)
-    ]
-    report = report_evaluation(full, parts, result, maps, evaluator=evaluator)
-    out: list[PartEvaluation | None] = []
-    for r, m, g, e, row in zip(result.parts, maps, gts, errors, report["parts"], strict=True):
-        if g is None:
-            out.append(None)
-            continue
-        out.append(
-            PartEvaluation(
-                iou=float(row["iou"]),
-                errors=np.asarray(e, dtype=np.float64),
-                summary=row,
-                gt_mask=gt_region(full, m),
-                pred_mask=np.asarray(r.eta) > 0.5,
-            )
-        )
-    return out, report
+STARTING_MESSAGE = "starting solver process…"
+"""What the GUI shows until the child's first snapshot (its start-up takes about 1 s)."""
 
 
 class MatchWorker(QObject):
@@ -132,22 +72,37 @@ class MatchWorker(QObject):
     ----------
     full : Shape
     parts : list of Shape
-        The model's shapes (read only: the solver normalises copies).
+        The model's shapes (read only: the child rebuilds them from their arrays).
     config : MatchConfig
     gts : list of GroundTruth or None
         One entry per part; evaluation runs for parts with ground truth.
+    in_process : bool
+        Run in the worker thread instead of a child process (debugging, tests).
+    child_setup : callable, optional
+        Picklable, called in the child before the match (tests, diagnostics).
 
     Signals
     -------
     snapshot(object)
-        A :class:`~spfc_core.progress.Snapshot` (arrays are copies).
+        A :class:`~spfc_core.progress.Snapshot` (arrays are copies). The first one comes
+        once the child has started (:data:`STARTING_MESSAGE` until then).
     finished(object)
         A :class:`RunOutput`.
     failed(str)
-        A message for the user (no traceback).
+        A message for the user (no traceback; see :attr:`traceback`).
     cancelled()
     done()
-        Emitted last, whatever the outcome.
+        Emitted last, whatever the outcome, after the child process was reaped.
+
+    Attributes
+    ----------
+    traceback : str or None
+        Traceback of an unexpected error (or the child's last stderr lines if it died).
+    child_info : dict
+        What the child reported: ``pid``, ``startup_s`` (process start → solver modules
+        imported, as seen by the parent), ``gui_modules`` (Qt / VTK modules it had loaded:
+        none), ``wall_s``, ``snapshots_in`` / ``snapshots_out`` (before / after throttling),
+        ``max_rss_mib``.
     """
 
     snapshot = Signal(object)
@@ -162,21 +117,36 @@ class MatchWorker(QObject):
         parts: Sequence[Shape],
         config: MatchConfig,
         gts: Sequence[GroundTruth | None],
+        in_process: bool = False,
+        child_setup: Callable[[], Any] | None = None,
     ) -> None:
         super().__init__()
         self._full, self._parts, self._config = full, list(parts), config
         self._gts = list(gts)
+        self._in_process = bool(in_process)
+        self._child_setup = child_setup
         self._cancel = threading.Event()
+        self._proc: SolverProcess | None = None
+        self._proc_lock = threading.Lock()
         self.traceback: str | None = None
+        self.child_info: dict = {}
 
     def cancel(self) -> None:
         """Ask the run to stop (thread-safe; the solver raises ``Cancelled`` soon after)."""
         self._cancel.set()
+        with self._proc_lock:
+            proc = self._proc
+        if proc is not None:
+            proc.cancel()  # at once, not at the worker thread's next poll
 
     @property
     def config(self) -> MatchConfig:
         """The config of this run."""
         return self._config
+
+    @property
+    def in_process(self) -> bool:
+        return self._in_process
 
     @property
     def is_cancelled(self) -> bool:
@@ -186,42 +156,104 @@ class MatchWorker(QObject):
     def run(self) -> None:
         """Match, evaluate, emit; runs in the worker thread."""
         try:
-            self._run()
-        except Cancelled:
-            self.cancelled.emit()
-        except SPFCError as exc:
-            self.failed.emit(str(exc))
-        except MemoryError:
-            self.failed.emit("out of memory: try a smaller k or decimated meshes")
-        except Exception as exc:  # noqa: BLE001 (any solver bug must reach the user as a dialog)
-            self.traceback = traceback.format_exc()
-            self.failed.emit(f"{type(exc).__name__}: {exc}")
+            if self._in_process:
+                self._run_in_process()
+            else:
+                self._run_child()
+        except Exception as exc:  # noqa: BLE001 (a bug here must still end the run visibly)
+            message, self.traceback = failure_message(exc)
+            self._fail(message)
         finally:
             self.done.emit()
 
-    def _run(self) -> None:
-        result = _pipeline.match(
-            self._full, self._parts, self._config, callback=self.snapshot.emit, cancel=self._cancel
-        )
-        output = RunOutput(result=result)
-        if any(g is not None for g in self._gts):
-            from spfc_core.evaluate import THRESHOLDS
+    # ---- in-process --------------------------------------------------------------------
 
-            self.snapshot.emit(
-                Snapshot(
-                    stage="evaluate",
-                    message="evaluating against the ground truth (geodesic errors, IoU)…",
-                )
+    def _run_in_process(self) -> None:
+        try:
+            output = run_match(
+                self._full, self._parts, self._config, self._gts, self.snapshot.emit, self._cancel
             )
-            output.evaluation, output.report = evaluate_result(
-                self._full, self._parts, result, self._gts, self._cancel
-            )
-            output.thresholds = np.asarray(THRESHOLDS, dtype=np.float64)
+        except Cancelled:
+            self.cancelled.emit()
+        except Exception as exc:  # noqa: BLE001 (any solver bug must reach the user as a dialog)
+            message, self.traceback = failure_message(exc)
+            self._fail(message)
         else:
-            output.evaluation = [None] * len(self._parts)
+            self.finished.emit(output)
+
+    # ---- child process -----------------------------------------------------------------
+
+    def _run_child(self) -> None:
+        proc = SolverProcess(
+            make_job(self._full, self._parts, self._config, self._gts, self._child_setup)
+        )
+        try:
+            try:
+                proc.start()
+            except OSError as exc:
+                self._fail(f"cannot start the solver process: {exc}")
+                return
+            with self._proc_lock:
+                self._proc = proc
+            if self._cancel.is_set():  # cancelled before the child existed
+                proc.cancel()
+            self._pump(proc)
+        finally:
+            with self._proc_lock:
+                self._proc = None
+            proc.close()
+
+    def _pump(self, proc: SolverProcess) -> None:
+        """Re-emit the child's messages until its final one (or its end)."""
+        kill_at: float | None = None
+        while True:
+            if kill_at is None and self._cancel.is_set():
+                kill_at = time.monotonic() + CANCEL_KILL_S
+            msg = proc.get(POLL_S)
+            if msg is None:
+                if kill_at is not None and time.monotonic() > kill_at:
+                    proc.kill()
+                    self.cancelled.emit()
+                    return
+                continue
+            kind = msg[0]
+            if kind == "snapshot":
+                if not self._cancel.is_set():
+                    self.snapshot.emit(msg[1])
+            elif kind == "started":
+                self.child_info.update(msg[1], startup_s=time.perf_counter() - proc.t_start)
+            elif kind == "stats":
+                self.child_info.update(msg[1])
+            elif kind == "finished":
+                if self._cancel.is_set():
+                    self.cancelled.emit()
+                else:
+                    self.finished.emit(msg[1])
+                return
+            elif kind == "cancelled":
+                self.cancelled.emit()
+                return
+            elif kind == "failed":
+                self.traceback = msg[2]
+                self._fail(msg[1])
+                return
+            elif kind == "eof":
+                self._child_ended(proc)
+                return
+
+    def _child_ended(self, proc: SolverProcess) -> None:
+        """The child closed its pipe without a final message."""
+        proc.close(timeout=CANCEL_KILL_S)  # reap it to learn how it ended
         if self._cancel.is_set():
-            raise Cancelled("cancelled by the user")
-        self.finished.emit(output)
+            self.cancelled.emit()
+            return
+        self.traceback = proc.stderr_tail or None
+        self._fail(f"{proc.describe_exit()}; the run is lost")
+
+    def _fail(self, message: str) -> None:
+        if self.traceback:
+            log.error("match failed: %s\n%s", message, self.traceback)
+        self.failed.emit(message)
 
 
 def start_worker(worker: MatchWorker, on_finished=None, parent: QObject | None = None) -> QThread:

@@ -170,6 +170,29 @@ def test_window_shows_one_view_per_shape(qtbot, small_problem) -> None:
     assert colours == [palette.part_color(i) for i in range(len(part_paths))]
     status = window.counts_label.text()
     assert f"{load_mesh(full_path).n_vertices:,} vertices" in status
+    # the closed full sphere culls its back faces; the open caps cannot
+    assert window.full_view.culling and not any(v.culling for v in window.parts_grid.views)
+    assert window.full_view.plotter.actors["shape"].prop.culling == "back"
+    assert window.parts_grid.views[0].plotter.actors["shape"].prop.culling == "none"
+
+
+def test_back_face_culling_only_for_closed_outward_shapes() -> None:
+    from spfc_core import Shape
+    from spfc_gui.views import is_closed_outward
+
+    sphere = icosphere(2)
+    assert is_closed_outward(sphere)
+    assert not is_closed_outward(Shape(sphere.vertices, sphere.faces[:, ::-1]))  # inward
+    flipped = sphere.faces.copy()
+    flipped[0] = flipped[0, ::-1]  # one face against its neighbours
+    assert not is_closed_outward(Shape(sphere.vertices, flipped))
+    cap, _ = sphere.submesh(sphere.vertices[:, 2] > 0.3)
+    assert not is_closed_outward(cap)  # open
+    two = Shape(
+        np.vstack([sphere.vertices, sphere.vertices + 3.0]),
+        np.vstack([sphere.faces, sphere.faces[:, ::-1] + sphere.n_vertices]),
+    )
+    assert not is_closed_outward(two)  # the second sphere faces inward
 
 
 def test_bad_mesh_shows_error_and_app_stays_usable(

@@ -1,16 +1,20 @@
 """GUI tests of a real match on the bundled demo: animation, replay, inspection, export, picking.
 
 One real run (``spfc_core.pipeline.fast_test_config``) is shared by the module; the
-cancellation and closing tests start their own runs and stop them early. Tests marked ``gui``
+cancellation and closing tests start their own runs and stop them early. Every run goes through
+the solver child process (what users get); the worker tests at the end check that process
+(same result as in-process, no Qt in it, errors, crashes, cancel, kill). Tests marked ``gui``
 need real rendering (Xvfb); conftest skips them without a display.
 """
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -20,13 +24,23 @@ from PySide6.QtCore import QMimeData, QPoint, QPointF, QSettings, Qt, QUrl
 from PySide6.QtGui import QDropEvent, QImage
 from PySide6.QtWidgets import QApplication, QMessageBox
 
-from spfc_core.datasets import read_map
+from spfc_core import Shape
+from spfc_core.datasets import GroundTruth, read_map
+from spfc_core.errors import MeshWarning
 from spfc_core.pipeline import fast_test_config
 from spfc_gui import coloring
+from spfc_gui import main_window as main_window_module
 from spfc_gui.app import find_demo
 from spfc_gui.history import History
 from spfc_gui.main_window import MainWindow
 from spfc_gui.params import PARAMS, SETTINGS_ENV, ParametersPanel, get_field
+from spfc_gui.solver_process import (
+    SnapshotThrottle,
+    run_match,
+    shape_from_dict,
+    shape_to_dict,
+)
+from spfc_gui.worker import CANCEL_KILL_S, MatchWorker, start_worker
 
 from .meshgen import icosphere, write_off
 from .test_gui_basic import PNG_MAGIC, _assert_not_blank, _to_array, _view_pixels
@@ -34,6 +48,17 @@ from .test_gui_basic import PNG_MAGIC, _assert_not_blank, _to_array, _view_pixel
 pytestmark = pytest.mark.timeout(600)
 
 RUN_TIMEOUT_S = 400
+CANCEL_LIMIT_S = 1.5  # cancel() -> worker done (the issue: "within about 1 s")
+
+BROKEN_MATCH = """
+from spfc_core import pipeline
+
+def broken(*args, **kwargs):
+    raise RuntimeError("singular matrix in the Q-step")
+
+pipeline.match = broken
+"""
+"""Run in the solver child (``child_setup``): its match raises an unexpected error."""
 
 
 # ---- helpers -------------------------------------------------------------------------------
@@ -68,6 +93,8 @@ class Recorder:
         self.outcomes: list[str] = []
         self.samples: list[np.ndarray] = []
         self.snapshots = 0
+        self.seen: list[tuple[str, int, int]] = []  # (stage, outer, inner) in arrival order
+        self.child_info: dict = {}
         window.run_ended.connect(self.outcomes.append)
 
     def sample(self) -> None:
@@ -82,7 +109,14 @@ def _run_to_end(window: MainWindow, rec: Recorder) -> None:
     assert window.start_match()
     assert window.is_running and not window.match_button.isEnabled()
     rec.snapshots = 0
-    window.worker.snapshot.connect(lambda _s: setattr(rec, "snapshots", rec.snapshots + 1))
+    assert not window.worker.in_process  # users get the child process
+    rec.child_info = window.worker.child_info  # filled by the worker thread
+
+    def seen(snap) -> None:
+        rec.snapshots += 1
+        rec.seen.append((snap.stage, snap.outer, snap.inner))
+
+    window.worker.snapshot.connect(seen)
     deadline = time.monotonic() + RUN_TIMEOUT_S
     while not rec.outcomes:
         assert time.monotonic() < deadline, "match did not end"
@@ -141,6 +175,41 @@ def test_live_eta_changes_during_the_run(demo_run) -> None:
     assert len(rec.samples) >= 2, "the full view's η colours never changed during the run"
     assert window.progress.value() == 1000 and not window.is_running
     assert window.match_button.isEnabled() and window.timeline.slider.isEnabled()
+
+
+def test_run_happens_in_a_qt_free_child_process(demo_run) -> None:
+    _, rec = demo_run
+    info = rec.child_info
+    assert info["pid"] != os.getpid()
+    assert info["gui_modules"] == [], f"the solver child imported {info['gui_modules']}"
+    assert 0 < info["startup_s"] < 60
+    assert 0 < info["snapshots_out"] <= info["snapshots_in"]
+    assert _process_gone(info["pid"]), "the solver child was not reaped"
+
+
+def test_snapshots_arrive_in_order_and_keep_every_outer_and_zoomout_step(demo_run) -> None:
+    window, rec = demo_run
+    cfg = fast_test_config()
+    stages = [s for s, _, _ in rec.seen]
+    order = {"setup": 0, "q-step": 1, "z-step": 1, "solver": 1, "zoomout": 2, "done": 3}
+    order["evaluate"] = 4
+    ranks = [order[s] for s in stages]
+    assert ranks == sorted(ranks), f"stages out of order: {stages}"
+    solver = [(s, o, i) for s, o, i in rec.seen if s in ("q-step", "z-step", "solver")]
+    outers = [o for _, o, _ in solver]
+    assert outers == sorted(outers)
+    # throttling may drop z-steps, never an outer iteration's snapshot
+    assert [o for s, o, _ in solver if s == "solver"] == list(range(cfg.solver.max_outer + 1))
+    for outer in set(outers):
+        inner = [i for s, o, i in solver if s == "z-step" and o == outer]
+        assert inner == sorted(set(inner)), f"z-step iterations not increasing: {inner}"
+    zoom = [(o, i) for s, o, i in rec.seen if s == "zoomout"]
+    for part in {i for _, i in zoom}:
+        steps = [o for o, i in zoom if i == part]
+        assert steps == list(range(len(steps))), f"ZoomOut steps of part {part}: {steps}"
+    assert stages.count("done") == 1 and stages[-1] == "evaluate"
+    n_frames = sum(1 for s, _, _ in rec.seen if s in ("z-step", "solver", "zoomout", "done"))
+    assert len(window.history) + window.history.n_dropped == n_frames + 1  # done: η + map
 
 
 def test_slider_replays_every_recorded_iteration(demo_run) -> None:
@@ -362,18 +431,25 @@ def test_cancel_stops_the_run_quickly(qapp, tmp_path) -> None:
     rec = Recorder(window)
     assert window.start_match()
     got = []
-    window.worker.snapshot.connect(got.append)
+    worker = window.worker
+    worker.snapshot.connect(got.append)
+    done_at: list[float] = []
+    direct = Qt.ConnectionType.DirectConnection
+    worker.done.connect(lambda: done_at.append(time.monotonic()), direct)
     _wait(
         lambda: any(s.stage in ("q-step", "z-step") for s in got),
         RUN_TIMEOUT_S,
         "the solver to start",
     )
+    pid = worker.child_info["pid"]
     t0 = time.monotonic()
     window.cancel_button.click()
     _wait(lambda: rec.outcomes, 10, "the cancelled run to end")
     elapsed = time.monotonic() - t0
     assert rec.outcomes == ["cancelled"]
-    assert elapsed < 1.5, f"cancel took {elapsed:.2f} s"
+    assert done_at[0] - t0 < CANCEL_LIMIT_S, f"cancel -> done took {done_at[0] - t0:.2f} s"
+    assert elapsed < CANCEL_LIMIT_S + 0.5, f"cancel -> run_ended took {elapsed:.2f} s"
+    assert _process_gone(pid)
     assert not window.is_running and window.match_button.isEnabled()
     assert window.model.result is None
     assert window.progress.format() == "cancelled"
@@ -385,7 +461,7 @@ def test_close_during_a_run_cancels_and_waits(qapp, tmp_path) -> None:
     assert window.start_match()
     got = []
     window.worker.snapshot.connect(got.append)
-    thread = window.thread
+    thread, info = window.thread, window.worker.child_info
     _wait(
         lambda: any(s.stage in ("q-step", "z-step") for s in got),
         RUN_TIMEOUT_S,
@@ -396,30 +472,47 @@ def test_close_during_a_run_cancels_and_waits(qapp, tmp_path) -> None:
     assert window.close()
     assert time.monotonic() - t0 < 5
     assert thread.isFinished()
+    assert _process_gone(info["pid"]), "closing left the solver child behind"
     assert all(p._closed for p in plotters)
     for _ in range(20):  # queued snapshots arriving after close are ignored
         QApplication.processEvents()
 
 
+def _inject_child_setup(monkeypatch, setup) -> None:
+    """The window's next worker runs ``setup`` in its solver child before the match."""
+    monkeypatch.setattr(
+        main_window_module, "MatchWorker", functools.partial(MatchWorker, child_setup=setup)
+    )
+
+
 def test_solver_error_shows_dialog_and_app_stays_usable(
     qapp, tmp_path, errors, monkeypatch
 ) -> None:
-    from spfc_core import pipeline
-
     window = _demo_window(tmp_path)
     rec = Recorder(window)
-
-    def broken_match(*args, **kwargs):
-        raise RuntimeError("singular matrix in the Q-step")
-
-    monkeypatch.setattr(pipeline, "match", broken_match)
+    _inject_child_setup(monkeypatch, functools.partial(exec, BROKEN_MATCH, {}))
     assert window.start_match()
-    _wait(lambda: rec.outcomes, 30, "the failed run to end")
+    worker = window.worker
+    _wait(lambda: rec.outcomes, 60, "the failed run to end")
     assert rec.outcomes == ["failed"]
     assert errors and errors[0][0] == "Match failed"
     assert "singular matrix" in errors[0][1] and "Traceback" not in errors[0][1]
+    assert "RuntimeError" in worker.traceback and "broken" in worker.traceback
     assert window.match_button.isEnabled() and window.params.isEnabled()
     assert window.open_demo()  # still usable
+    window.close()
+
+
+def test_solver_process_crash_shows_dialog(qapp, tmp_path, errors, monkeypatch) -> None:
+    window = _demo_window(tmp_path)
+    rec = Recorder(window)
+    _inject_child_setup(monkeypatch, os.abort)  # a hard crash (as a segfault would be)
+    assert window.start_match()
+    _wait(lambda: rec.outcomes, 60, "the crashed run to end")
+    assert rec.outcomes == ["failed"]
+    assert errors and errors[0][0] == "Match failed"
+    assert "solver process was killed by SIGABRT" in errors[0][1]
+    assert window.match_button.isEnabled() and window.params.isEnabled()
     window.close()
 
 
@@ -566,3 +659,164 @@ def test_cli_auto_match_screenshot(tmp_path) -> None:
     assert "Traceback" not in proc.stderr
     assert target.read_bytes()[:8] == PNG_MAGIC
     _assert_not_blank(_to_array(QImage(str(target))), "--auto-match screenshot")
+
+
+# ---- the solver child process (worker level, small problems) -------------------------------
+
+
+def _process_gone(pid: int) -> bool:
+    """True once ``pid`` no longer exists (a zombie still does: it was not reaped)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    return False
+
+
+def _small_problem() -> tuple[Shape, list[Shape], list[GroundTruth]]:
+    """An icosphere and two caps; cap 0 has an unreferenced vertex (vertex ids != identity)."""
+    full = icosphere(3)
+    z = full.vertices[:, 2]
+    cap0, kept0 = full.submesh(z > 0.3, name="cap0")
+    cap1, kept1 = full.submesh(z < -0.3, name="cap1")
+    verts = np.vstack([[[5.0, 5.0, 5.0]], cap0.vertices])  # file vertex 0 is unused
+    with pytest.warns(MeshWarning, match="removed 1 vertices"):
+        cap0 = Shape.from_arrays(verts, cap0.faces + 1, name="cap0", warn_topology=False)
+    assert cap0.vertex_ids[0] == 1 and cap0.n_source_vertices == len(verts)
+    return full, [cap0, cap1], [GroundTruth(kept0), GroundTruth(kept1)]
+
+
+class _Run:
+    """Start a worker in its thread and record what it emits (thread-safe appends)."""
+
+    def __init__(self, worker: MatchWorker) -> None:
+        self.worker = worker
+        self.events: list[tuple[str, object]] = []
+        self.done_at: list[float] = []
+        d = Qt.ConnectionType.DirectConnection
+        worker.snapshot.connect(lambda s: self.events.append(("snapshot", s)), d)
+        worker.finished.connect(lambda o: self.events.append(("finished", o)), d)
+        worker.failed.connect(lambda m: self.events.append(("failed", m)), d)
+        worker.cancelled.connect(lambda: self.events.append(("cancelled", None)), d)
+        worker.done.connect(lambda: self.done_at.append(time.monotonic()), d)
+        self.t0 = time.monotonic()
+        self.thread = start_worker(worker)
+
+    def wait(self, timeout_s: float = RUN_TIMEOUT_S) -> tuple[str, object]:
+        _wait(lambda: self.done_at, timeout_s, "the worker to be done")
+        assert self.thread.wait(10_000)
+        finals = [e for e in self.events if e[0] != "snapshot"]
+        assert len(finals) == 1, finals
+        return finals[0]
+
+    def snapshots(self) -> list:
+        return [e[1] for e in self.events if e[0] == "snapshot"]
+
+
+def test_shapes_travel_to_the_child_unchanged() -> None:
+    _, parts, _ = _small_problem()
+    again = shape_from_dict(shape_to_dict(parts[0]))
+    for name in ("vertices", "faces", "vertex_ids"):
+        np.testing.assert_array_equal(getattr(again, name), getattr(parts[0], name))
+    assert (again.name, again.source, again.n_source_vertices) == (
+        parts[0].name,
+        parts[0].source,
+        parts[0].n_source_vertices,
+    )
+
+
+def test_child_result_equals_the_in_process_result(qapp) -> None:
+    full, parts, gts = _small_problem()
+    cfg = fast_test_config()
+    run = _Run(MatchWorker(full, parts, cfg, gts))
+    kind, out = run.wait()
+    assert kind == "finished", out
+    assert run.worker.child_info["gui_modules"] == []
+    assert run.snapshots(), "no snapshot from the child"
+    ref = run_match(full, parts, cfg, gts, None, threading.Event())
+    for a, b in zip(out.result.parts, ref.result.parts, strict=True):
+        np.testing.assert_array_equal(a.p2p, b.p2p)
+        np.testing.assert_array_equal(a.eta, b.eta)
+        np.testing.assert_array_equal(a.C, b.C)
+    np.testing.assert_array_equal(out.result.labels, ref.result.labels)
+    for a, b in zip(out.evaluation, ref.evaluation, strict=True):
+        assert a.iou == b.iou
+        np.testing.assert_array_equal(a.errors, b.errors)
+        np.testing.assert_array_equal(a.gt_mask, b.gt_mask)
+    assert json.dumps(out.report, default=str) == json.dumps(ref.report, default=str)
+    assert _process_gone(run.worker.child_info["pid"])
+
+
+def test_spfc_error_in_the_child_reaches_failed(qapp) -> None:
+    import dataclasses
+
+    full, parts, gts = _small_problem()
+    cfg = fast_test_config()
+    bad = dataclasses.replace(
+        cfg,
+        solver=dataclasses.replace(
+            cfg.solver, descriptors=dataclasses.replace(cfg.solver.descriptors, kind="bogus")
+        ),
+    )
+    run = _Run(MatchWorker(full, parts, bad, gts))
+    kind, message = run.wait()
+    assert kind == "failed"
+    assert "descriptors.kind" in message and "unknown descriptor 'bogus'" in message
+    assert run.worker.traceback is None  # an SPFCError is a message, not a bug
+
+
+def test_cancel_before_the_child_has_started(qapp) -> None:
+    full, parts, gts = _small_problem()
+    run = _Run(MatchWorker(full, parts, fast_test_config(), gts))
+    run.worker.cancel()
+    t0 = time.monotonic()
+    kind, _ = run.wait(30)
+    assert kind == "cancelled"
+    # the child stopped at its first check: no solver or refinement iteration ran (the time
+    # depends on the child's start-up, about 1 s idle and several seconds on a loaded box)
+    stages = {s.stage for s in run.snapshots()}
+    assert not stages & {"q-step", "z-step", "solver", "zoomout", "done"}, stages
+    assert run.done_at[0] - t0 < 30
+
+
+def test_a_child_that_ignores_cancel_is_killed(qapp) -> None:
+    full, parts, gts = _small_problem()
+    worker = MatchWorker(
+        full, parts, fast_test_config(), gts, child_setup=functools.partial(time.sleep, 120)
+    )
+    run = _Run(worker)
+    _wait(lambda: worker.child_info.get("pid"), 60, "the child to start")
+    t0 = time.monotonic()
+    worker.cancel()
+    kind, _ = run.wait(30)
+    assert kind == "cancelled"
+    assert run.done_at[0] - t0 < CANCEL_KILL_S + 1.5
+    assert _process_gone(worker.child_info["pid"])
+
+
+def test_snapshot_throttle_keeps_the_last_of_each_stage() -> None:
+    from spfc_core.progress import Snapshot
+
+    sent: list = []
+    throttle = SnapshotThrottle(sent.append, interval=3600)
+    stream = [Snapshot("setup")]
+    stream += [Snapshot("z-step", outer=1, inner=i) for i in range(1, 6)]
+    stream += [Snapshot("solver", outer=1)]
+    stream += [Snapshot("q-step", outer=2, inner=i) for i in range(1, 4)]
+    stream += [Snapshot("z-step", outer=2, inner=i) for i in range(1, 4)]
+    stream += [Snapshot("zoomout", outer=i) for i in range(3)] + [Snapshot("done")]
+    for snap in stream:
+        throttle(snap)
+    got = [(s.stage, s.outer, s.inner) for s in sent]
+    assert got == [
+        ("setup", 0, 0),
+        ("z-step", 1, 1),  # first: the interval had passed
+        ("z-step", 1, 5),  # the last of the outer iteration, before "solver"
+        ("solver", 1, 0),
+        ("q-step", 2, 3),
+        ("z-step", 2, 3),
+        ("zoomout", 0, 0),
+        ("zoomout", 1, 0),
+        ("zoomout", 2, 0),
+        ("done", 0, 0),
+    ]

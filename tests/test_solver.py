@@ -66,8 +66,8 @@ def shuffled_descriptors(monkeypatch):
 def test_demo_localisation(demo) -> None:
     state = solve(demo.full, demo.parts, _cheap_config())
     iou = _mean_iou(demo, state)
-    # measured: 0.785 (13 s, loaded machine); shuffled descriptors 0.176 (next test)
-    assert iou > 0.65, iou
+    # measured: 0.942 (ZoomOut-upsampled re-localisation; 0.785 without); shuffled 0.155
+    assert iou > 0.8, iou
     assert state.etas.shape == (4, demo.full.n_vertices)
     assert len(state.Q) == len(state.r) == len(state.C) == len(state.p2p) == 3
     for i, p in enumerate(state.parts):
@@ -79,7 +79,7 @@ def test_demo_localisation(demo) -> None:
 
 def test_demo_broken_solver_fails(demo, shuffled_descriptors) -> None:
     state = solve(demo.full, demo.parts, _cheap_config())
-    # measured: 0.176 with shuffled full-shape descriptors (working solver: 0.785)
+    # measured: 0.155 with shuffled full-shape descriptors (working solver: 0.942)
     assert _mean_iou(demo, state) < 0.4
 
 
@@ -106,8 +106,8 @@ def _generated_problem():
 def test_generated_problem_localisation() -> None:
     prob = _generated_problem()
     state = solve(prob.full, prob.parts, _cheap_config())
-    # measured: 0.919 (9 s); shuffled full-shape descriptors 0.293
-    assert _mean_iou(prob, state) > 0.7
+    # measured: 0.931; shuffled full-shape descriptors 0.249
+    assert _mean_iou(prob, state) > 0.8
 
 
 @pytest.fixture(scope="module")
@@ -117,7 +117,7 @@ def generated():
 
 def test_generated_problem_broken_solver_fails(generated, shuffled_descriptors) -> None:
     state = solve(generated.full, generated.parts, _cheap_config())
-    assert _mean_iou(generated, state) < 0.5  # measured: 0.293
+    assert _mean_iou(generated, state) < 0.5  # measured: 0.249
 
 
 def test_callback_and_shapes(generated) -> None:
