@@ -54,10 +54,13 @@ class SolverConfig:
         Number of Laplacian eigenpairs of every shape.
     gamma1 : float
         Weight of the Hamiltonian part regulariser R_part (0 disables it: "no R_part").
-        Default 1. On shrec16-multipart (m = 3, cuts, 16 problems) the band-limited R_part
-        (:attr:`HamiltonianConfig.resolve_band`) raised the mean IoU from 0.856 to 0.863;
-        aligning all k_h = 20 eigenvalues in the K = 200 basis had lowered it (0.827 → 0.793),
-        because small parts' eigenvalues lie outside what the basis resolves (BENCHMARKS.md).
+        Default 1 (the paper's full objective). On shrec16-multipart (m = 3, cuts, 16
+        problems) the band-limited R_part (:attr:`HamiltonianConfig.resolve_band`) is neutral:
+        mean IoU 0.854 against 0.856 with γ1 = 0 (holes 0.705 / 0.708), at about 1.7x the
+        solver time (16 s against 10 s CPU per 3-part 10k problem). Aligning all k_h = 20
+        eigenvalues in the K = 200 basis had lowered the IoU (0.827 → 0.793), because small
+        parts' eigenvalues lie outside what the basis resolves (BENCHMARKS.md). Set 0 for
+        speed.
     joint : bool
         Solve all parts jointly (partition of unity couples them). False = every part on its own
         (FSPM per part with its own localisation, the paper's baseline).

@@ -28,7 +28,8 @@ density into the map density (``reloc_blend`` 0.5) was worse (0.66 on the same s
 On the 16 problems (no R_part): re-localising from the ZoomOut-upsampled map instead of the
 raw nearest-neighbour map raised the mean IoU from 0.827 to 0.856 (``reloc_zoomout``); a
 third outer iteration added 0.001 at twice the z-step time. With R_part limited to the
-eigenvalues the reduced basis resolves: 0.863 (R_part on all k_h = 20 eigenvalues: 0.820).
+eigenvalues the reduced basis resolves, ``benchmarks/bench_localization.py`` gives 0.854 with
+R_part and 0.856 without (R_part on all k_h = 20 eigenvalues: 0.820 in the harness).
 """
 
 from __future__ import annotations
