@@ -78,7 +78,7 @@ class _Progress:
                 dynamic_ncols=True,
                 leave=False,
                 mininterval=0.5,
-                bar_format="{desc}: {n_fmt}/{total_fmt} |{bar}| {elapsed} {postfix}",
+                bar_format="{desc}: {n_fmt}/{total_fmt} steps |{bar}| {elapsed} {postfix}",
             )
 
     def _milestones(self, snap) -> int:

@@ -176,7 +176,7 @@ def test_match_small_problem_quiet_and_progress(small_problem, tmp_path, capsys)
         == 0
     )
     captured = capsys.readouterr()
-    assert "step" in captured.err  # tqdm progress on stderr
+    assert "steps |" in captured.err  # tqdm progress on stderr (drawn at once, then updated)
     assert "p_part1: mean geodesic error" in captured.out
 
 
