@@ -66,7 +66,8 @@ class _Progress:
     def __init__(self, quiet: bool, n_solver: int, n_parts: int, desc: str = "spfc"):
         self.bar = None
         self.n_solver = int(n_solver)
-        self._seen: set[tuple] = set()
+        self._solver_seen: set[int] = set()
+        self._parts_seen: set[int] = set()
         if not quiet:
             from tqdm import tqdm
 
@@ -83,15 +84,14 @@ class _Progress:
 
     def _milestones(self, snap) -> int:
         if snap.stage == "solver":
-            self._seen.add(("solver", snap.outer))
+            self._solver_seen.add(snap.outer)
         elif snap.stage == "zoomout":
             # ZoomOut steps carry the part in ``inner``; ICP reports one snapshot per part
-            self._seen.add(("part", snap.inner or snap.outer))
-        n_parts = sum(1 for key in self._seen if key[0] == "part")
-        n_solver = self.n_solver if n_parts else len(self._seen) - n_parts
+            self._parts_seen.add(snap.inner or snap.outer)
+        started = len(self._parts_seen)
+        solver = self.n_solver if started else min(len(self._solver_seen), self.n_solver)
         # a part counts once its refinement has finished (the next one started, or "done")
-        done_parts = max(n_parts - 1, 0) if snap.stage != "done" else n_parts
-        return min(n_solver, self.n_solver) + done_parts
+        return solver + (started if snap.stage == "done" else max(started - 1, 0))
 
     def __call__(self, snap) -> None:
         if self.bar is None:

@@ -629,8 +629,9 @@ class EtaDataTerm:
         ∂D/∂η_v = -(α / s) S_v Σ_j (P R̂)_{v j} G_{v j}
 
     Each evaluation costs two (n, r) x (r, d)-sized products: the residual in float64
-    (``(P ⊙ η)ᵀ S G``), the gradient in float32 (``(S G R̂ᵀ ⊙ P) 1``; relative error ~1e-7,
-    3.5x faster than float64 with an (n, d) intermediate, measured at n = 10k, d = 352).
+    (``(P ⊙ η)ᵀ S G``), the gradient in float32 (``(S G R̂ᵀ ⊙ P) 1``; relative error ~1e-7).
+    Neither product builds an (n, d) temporary; together about 2x faster than the float64
+    version with one (measured at n = 10k, r = 40, d = 352).
 
     Parameters
     ----------
