@@ -8,7 +8,15 @@ for the variants
 * ``no-rpart``    γ1 = 0 (no Hamiltonian part regulariser);
 * ``independent`` joint = False (no partition of unity, independent region proposals);
 * ``wks``         WKS descriptors instead of SHOT;
+* ``sharp2``      R_part with the sharpened potential ``V = (τ/2)(1 − tanh 2z)``
+  (:attr:`~spfc_core.hamiltonian.HamiltonianConfig.sharpness`);
+* ``calibrated``  R_part with the defect-corrected reduced model
+  (:attr:`~spfc_core.hamiltonian.HamiltonianConfig.calibrate`);
 * ``proposal``    the initial descriptor-vote proposal alone (IoU of ``Z_init``, from the full run).
+
+Every row also records, per outer iteration, the IoU at the start of the z-step (after the
+re-localisation) and how many labels {η_i > ½} the z-step changed (``zsteps``; printed as
+``z: IoU at start (changed labels)``).
 
 Usage::
 
@@ -53,6 +61,14 @@ def variant_config(name: str) -> SolverConfig:
         return dataclasses.replace(cfg, gamma1=0.0)
     if name == "independent":  # FSPM per part with its own localisation
         return dataclasses.replace(cfg, joint=False, gamma1=0.0)
+    if name == "sharp2":
+        return dataclasses.replace(
+            cfg, hamiltonian=dataclasses.replace(cfg.hamiltonian, sharpness=2.0)
+        )
+    if name == "calibrated":
+        return dataclasses.replace(
+            cfg, hamiltonian=dataclasses.replace(cfg.hamiltonian, calibrate=True)
+        )
     if name == "wks":
         return dataclasses.replace(
             cfg, descriptors=dataclasses.replace(cfg.descriptors, kind="wks")
@@ -96,19 +112,30 @@ def main() -> None:
             iou0 = [
                 indicator_iou(pb.full, eta_of(st.Z_init[i + 1]), regs[i]) for i in range(len(regs))
             ]
+            zsteps = [
+                dict(
+                    iou_start=float(
+                        np.mean([indicator_iou(pb.full, eta[i + 1], r) for i, r in enumerate(regs)])
+                    ),
+                    label_changes=int(h.get("z_label_changes", -1)),
+                )
+                for eta, h in zip(st.z_starts, st.energy_history, strict=True)
+            ]
             rows.append(
                 dict(
                     name=pb.name,
                     iou=iou,
                     iou_init=iou0,
+                    zsteps=zsteps,
                     seconds=dt,
                     n_full=int(pb.full.n_vertices),
                     timings={k: float(v) for k, v in st.timings.items()},
                 )
             )
+            ztrace = " ".join(f"{z['iou_start']:.3f} ({z['label_changes']})" for z in zsteps)
             print(
                 f"{vname:12s} {pb.name:28s} IoU {np.mean(iou):.3f} (init {np.mean(iou0):.3f})"
-                f" {dt:6.1f} s",
+                f" {dt:6.1f} s  z: {ztrace}",
                 flush=True,
             )
         mean = float(np.mean([np.mean(r["iou"]) for r in rows]))

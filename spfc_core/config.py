@@ -60,7 +60,10 @@ class SolverConfig:
         solver time (16 s against 10 s CPU per 3-part 10k problem). Aligning all k_h = 20
         eigenvalues in the K = 200 basis had lowered the IoU (0.827 → 0.793), because small
         parts' eigenvalues lie outside what the basis resolves (BENCHMARKS.md). Set 0 for
-        speed.
+        speed. Why neutral: from the binary re-localised start the z-step changes no label
+        (0 in 15 of 16 problems, ``energy_history[i]["z_label_changes"]``), and at |z| = 1.5
+        the paper's potential is dominated by its inside offset
+        (:attr:`HamiltonianConfig.sharpness`).
     joint : bool
         Solve all parts jointly (partition of unity couples them). False = every part on its own
         (FSPM per part with its own localisation, the paper's baseline).

@@ -50,6 +50,17 @@ Two solver paths
 
 In both paths, with ``S``-orthonormal ``ε_j``, ``∂μ_j/∂V_v = S_vv ε_j(v)^2`` (simple eigenvalues),
 and ``dV/dz = -(τ/2)(1 - tanh^2 z)``.
+
+Sharpness and calibration (measured, ``benchmarks/bench_rpart.py``)
+-------------------------------------------------------------------
+At a binary indicator ``z = ±1.5`` (the solver's start) ``V = τ(1 − η)`` leaves ``0.05 τ`` inside
+the region, far above the low targets: at the SHREC'16 ground-truth regions μ_1/λ_1 had a median
+of 38, and R was lower at the region grown by 2 rings for 48 of 48 pieces.
+``HamiltonianConfig.sharpness = s`` uses ``V = (τ/2)(1 − tanh(s z))`` (``s = 2``: median
+μ_1/λ_1 2.9, R lowest at the ground truth for 30 of 48; ``s = 3`` prefers a region 2 rings
+smaller). ``HamiltonianConfig.calibrate`` removes the reduced model's Rayleigh–Ritz bias by a
+defect correction at the start of every z-step. Both default to off (the paper's potential):
+neither changed the localisation IoU, because the z-step changes no labels from a binary start.
 """
 
 from __future__ import annotations
@@ -107,6 +118,19 @@ class HamiltonianConfig:
         ``λ_j > 0.2 λ_K``, against 1–5 % below ``0.6 λ_K`` on parts of 19 %.
     min_k_h : int
         A part with fewer resolvable eigenvalues is left unregularised (``R ≡ 0``).
+    sharpness : float
+        ``s`` in the potential ``V = (τ/2)(1 − tanh(s z))``. With ``s = 1`` the potential
+        inside a region at the solver's binary start ``z = init_z = 1.5`` is still
+        ``0.05 τ = 0.4 λ_kh``: every μ_j is shifted by that offset (measured at SHREC'16
+        ground-truth regions: μ_1/λ_1 = 2.5–5), so R_part sees the offset, not the region.
+        ``s = 2`` brings it to ``0.0025 τ``.
+    calibrate : bool
+        Reduced path only: before every z-step (:meth:`PartRegularizerSet.calibrate`) shift
+        each part's targets by the reduced model's error at the current indicator,
+        ``λ̃ = λ + μ_red(V_0) − μ_exact(V_0)`` (one exact solve per part), so the reduced
+        energy agrees with the exact one to first order around ``V_0`` (a defect correction:
+        the Rayleigh–Ritz μ are upper bounds, so without it R_part pushes every region to
+        grow).
     """
 
     k_h: int = 20
@@ -117,6 +141,8 @@ class HamiltonianConfig:
     exact_tol: float = 1e-9
     resolve_band: float = 0.4
     min_k_h: int = 3
+    sharpness: float = 1.0
+    calibrate: bool = False
 
     def __post_init__(self) -> None:
         if self.k_h < 1:
@@ -369,6 +395,8 @@ class PartRegularizer:
         #: Number of aligned eigenvalues (``config.k_h``, or fewer in reduced mode).
         self.k_h = int(lam.size)
         self.lam: FloatArray = lam
+        #: Targets the energy compares with: ``lam`` plus the calibration shift, if any.
+        self.target: FloatArray = lam.copy()
         self.omega: FloatArray = 1.0 / lam**2
         if self.k_h == 0:
             ref = 0.0
@@ -383,8 +411,8 @@ class PartRegularizer:
     # ---- pieces ----------------------------------------------------------------------------
 
     def potential(self, z: FloatArray) -> FloatArray:
-        """``V(z) = (τ/2)(1 - tanh z)``, (n,) -> (n,)."""
-        return 0.5 * self.tau * (1.0 - np.tanh(z))
+        """``V(z) = (τ/2)(1 - tanh(s z))``, (n,) -> (n,)."""
+        return 0.5 * self.tau * (1.0 - np.tanh(self.config.sharpness * z))
 
     def solve_potential(self, V: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Eigenpairs for a given potential ``V`` (n,): ``mu`` (k_h,), ``Y = S^½ ε`` (n, k_h)."""
@@ -404,7 +432,7 @@ class PartRegularizer:
 
     def energy_from_eigenvalues(self, mu: FloatArray) -> float:
         """``Σ ω_j (μ_j - λ_j)^2`` for ``mu`` (k_h,)."""
-        return float(np.sum(self.omega * (mu - self.lam) ** 2))
+        return float(np.sum(self.omega * (mu - self.target) ** 2))
 
     def energy(self, z: FloatArray) -> float:
         """R(z) for ``z`` (n,)."""
@@ -421,18 +449,34 @@ class PartRegularizer:
         -------
         energy : float
         grad : (n,) ndarray
-            ``∂R/∂z_v = -(τ/2)(1 - tanh^2 z_v) Σ_j 2 ω_j (μ_j - λ_j) S_vv ε_j(v)^2``.
+            ``∂R/∂z_v = -(s τ/2)(1 - tanh^2 s z_v) Σ_j 2 ω_j (μ_j - λ_j) S_vv ε_j(v)^2``.
         """
         z = _check_z(z, self.n)
         if self.k_h == 0:
             return 0.0, np.zeros(self.n)
-        th = np.tanh(z)
+        sharp = self.config.sharpness
+        th = np.tanh(sharp * z)
         V = 0.5 * self.tau * (1.0 - th)
         mu, Y = self.solve_potential(V)
-        r = mu - self.lam
+        r = mu - self.target
         dV = (Y**2) @ (2.0 * self.omega * r)
-        grad = dV * (-0.5 * self.tau * (1.0 - th * th))
+        grad = dV * (-0.5 * sharp * self.tau * (1.0 - th * th))
         return float(np.sum(self.omega * r * r)), grad
+
+    def calibrate(self, z: FloatArray, exact: ExactHamiltonianSolver) -> FloatArray:
+        """Shift :attr:`target` by ``μ_red(V(z)) − μ_exact(V(z))`` (see
+        :attr:`HamiltonianConfig.calibrate`); returns the shift (k_h,)."""
+        z = _check_z(z, self.n)
+        if self.k_h == 0 or isinstance(self._solver, ExactHamiltonianSolver):
+            return np.zeros(self.k_h)
+        V = self.potential(z)
+        mu_red = self.solve_potential(V)[0]
+        t0 = time.perf_counter()
+        mu_exact = exact.solve(V, self.k_h)[0]
+        self.seconds += time.perf_counter() - t0
+        shift = mu_red - mu_exact
+        self.target = self.lam + shift
+        return shift
 
 
 class PartRegularizerSet:
@@ -456,6 +500,24 @@ class PartRegularizerSet:
         )
         self.regularizers = [PartRegularizer(full, p, self.config, basis=basis) for p in parts]
         self.n = full.n_vertices
+        self._full = full
+        self._exact: list[ExactHamiltonianSolver] = []
+
+    def calibrate(self, Z: FloatArray) -> FloatArray | None:
+        """Defect-correct every part's targets at ``Z`` (m, n) when
+        :attr:`HamiltonianConfig.calibrate` is set (reduced path); returns the shifts
+        (m, k_h) padded with NaN, or None when calibration is off."""
+        if not (self.config.calibrate and self.config.mode == "reduced"):
+            return None
+        Z = np.asarray(Z, dtype=np.float64)
+        if not self._exact:  # one per part: each warm-starts from its own last eigenvectors
+            self._exact = [ExactHamiltonianSolver(self._full, tol=1e-6) for _ in self.regularizers]
+        k = max((r.k_h for r in self.regularizers), default=0)
+        out = np.full((len(self.regularizers), k), np.nan)
+        for i, (reg, exact) in enumerate(zip(self.regularizers, self._exact, strict=True)):
+            shift = reg.calibrate(Z[i], exact)
+            out[i, : shift.size] = shift / np.maximum(reg.lam, 1e-30)
+        return out
 
     def __len__(self) -> int:
         return len(self.regularizers)

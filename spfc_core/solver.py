@@ -30,6 +30,10 @@ raw nearest-neighbour map raised the mean IoU from 0.827 to 0.856 (``reloc_zoomo
 third outer iteration added 0.001 at twice the z-step time. With R_part limited to the
 eigenvalues the reduced basis resolves, ``benchmarks/bench_localization.py`` gives 0.854 with
 R_part and 0.856 without (R_part on all k_h = 20 eigenvalues: 0.820 in the harness).
+From the binary re-localised start the z-step changes no label in 15 of the 16 problems
+(recorded as ``z_label_changes``; softer starts change labels but lower the IoU, a low-frequency
+update of z changed none), so the labels come from the re-localisation (BENCHMARKS.md,
+"Why R_part is neutral here").
 """
 
 from __future__ import annotations
@@ -86,7 +90,11 @@ class SolverState:
         Nearest-neighbour point maps in the new bases.
     Z : (m + 1, n) ndarray
     Z_init : (m + 1, n) ndarray
-        Indicators the first z-step started from.
+        Indicators of the initialisation (before the first re-localisation).
+    z_starts : list of (m + 1, n) float32 ndarray
+        Indicators η every z-step started from (after its re-localisation), one per outer
+        iteration; with ``energy_history[i]["z_label_changes"]`` (labels {η_i > ½} the z-step
+        changed) they show what the z-step itself did.
     etas : (m + 1, n) ndarray
     energy_history : list of dict
     timings : dict
@@ -108,6 +116,7 @@ class SolverState:
     energy_history: list[dict] = field(default_factory=list)
     timings: dict = field(default_factory=dict)
     Z_init: NDArray | None = None
+    z_starts: list[NDArray] = field(default_factory=list)
     proposal_scores: NDArray | None = None
 
 
@@ -355,6 +364,10 @@ def _z_step(
         )
         for i in range(len(state.parts))
     ]
+    if regularizers is not None:
+        shifts = regularizers.calibrate(state.Z[1:])
+        if shifts is not None:
+            log.debug("R_part calibration shifts (relative): %s", shifts)
     objective = ZStep(data_terms, regularizers, segmentation, cfg.gamma1, reporter)
     it = [0]
 
@@ -380,11 +393,17 @@ def _z_step(
         callback=cb,
         options={"maxiter": cfg.z_maxiter, "maxcor": 10},
     )
+    state.z_starts.append(state.etas.astype(np.float32))
+    labels_before = state.etas[1:] > 0.5
     state.Z = res.x.reshape(state.Z.shape)
     state.etas = eta_of(state.Z)
     objective(res.x)  # refresh last_terms at the accepted point
     out = dict(objective.last_terms)
-    out.update(z_iterations=float(res.nit), z_evaluations=float(objective.n_evals))
+    out.update(
+        z_iterations=float(res.nit),
+        z_evaluations=float(objective.n_evals),
+        z_label_changes=float(np.count_nonzero(labels_before != (state.etas[1:] > 0.5))),
+    )
     log.debug(
         "z-step %d: %d iterations, %d evaluations, %s",
         outer,

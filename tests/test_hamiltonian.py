@@ -262,3 +262,53 @@ def test_unresolvable_part_is_left_unregularised(full):
     e, g = red.energy_and_grad(np.zeros(full.n_vertices))
     assert e == 0.0 and not g.any()
     assert red.eigenvalues(np.zeros(full.n_vertices)).shape == (0,)
+
+
+@pytest.mark.parametrize("mode", ["reduced", "exact"])
+def test_sharpened_potential_gradient_matches_finite_differences(full, part, mode):
+    cfg = HamiltonianConfig(
+        k_h=6, basis_size=60, mode=mode, exact_tol=1e-13, resolve_band=0, sharpness=2.0
+    )
+    reg = PartRegularizer(full, part, cfg)
+    z = 1.5 * np.sin(3.0 * full.vertices[:, 0]) + 0.3 * np.cos(5.0 * full.vertices[:, 1])
+    assert _fd_check(reg, z) < 1e-4
+
+
+def test_sharpness_removes_the_inside_offset_at_a_binary_start(full):
+    """At z = ±1.5 the s = 1 potential leaves 0.05 τ inside the region and lifts every μ_j
+    by about that much; s = 2 leaves 0.0025 τ and μ comes close to the region's Dirichlet
+    spectrum (the high-wall limit)."""
+    mask = (full.vertices[:, 0] > 0.3) & (full.vertices[:, 1] > 0.1)
+    sub, kept = full.submesh(mask)
+    inside = np.zeros(full.n_vertices, dtype=bool)
+    inside[kept[sub.interior_vertices]] = True
+    k = 4
+    lam_d, _ = sub.dirichlet_eigenpairs(k)
+    z = np.where(inside, 1.5, -1.5)
+    errs = {}
+    for s in (1.0, 2.0):
+        cfg = HamiltonianConfig(k_h=k, mode="exact", exact_tol=1e-12, sharpness=s)
+        reg = PartRegularizer(full, sub, cfg)
+        V = reg.potential(z)
+        assert np.isclose(V[inside].max(), 0.5 * reg.tau * (1 - np.tanh(1.5 * s)))
+        errs[s] = np.max(np.abs(reg.eigenvalues(z) - lam_d) / lam_d)
+    assert errs[1.0] > 0.5  # the offset dominates (0.05 τ = 0.4 λ_k_h against λ_1)
+    assert errs[2.0] < 0.5 * errs[1.0]
+
+
+def test_calibration_matches_the_exact_energy_at_the_calibration_point(full, part):
+    z = 1.5 * np.sin(3.0 * full.vertices[:, 0]) + 0.3 * np.cos(5.0 * full.vertices[:, 1])
+    k = 6
+    exact = PartRegularizer(full, part, HamiltonianConfig(k_h=k, mode="exact", exact_tol=1e-12))
+    cfg = HamiltonianConfig(k_h=k, basis_size=20, resolve_band=0, calibrate=True)
+    regs = PartRegularizerSet(full, [part], cfg)
+    red = regs.regularizers[0]
+    before = red.energy(z)
+    shifts = regs.calibrate(z[None])
+    assert shifts.shape == (1, k) and np.all(shifts > 0)  # Rayleigh–Ritz: μ_red ≥ μ_exact
+    assert not np.isclose(before, exact.energy(z), rtol=1e-3)
+    assert np.isclose(red.energy(z), exact.energy(z), rtol=1e-6)
+    assert np.allclose(red.lam, exact.lam)  # the part's own eigenvalues are untouched
+    assert _fd_check(red, z) < 1e-4
+    off = PartRegularizerSet(full, [part], HamiltonianConfig(k_h=k, basis_size=20))
+    assert off.calibrate(z[None]) is None

@@ -123,8 +123,15 @@ def test_generated_problem_broken_solver_fails(generated, shuffled_descriptors) 
 def test_callback_and_shapes(generated) -> None:
     snaps = []
     cfg = dataclasses.replace(fast_test_config().solver, max_outer=2)  # WKS, small R_part
-    solve(generated.full, generated.parts, cfg, Reporter(snaps.append))
+    state = solve(generated.full, generated.parts, cfg, Reporter(snaps.append))
     demo = generated
+    # one z-step start and one record of changed labels per outer iteration
+    assert len(state.z_starts) == len(state.energy_history) >= 1
+    assert all(e.shape == state.etas.shape and e.dtype == np.float32 for e in state.z_starts)
+    for start, rec in zip(state.z_starts, state.energy_history, strict=True):
+        assert 0 <= rec["z_label_changes"] <= start[1:].size
+    last_changed = np.count_nonzero((state.z_starts[-1][1:] > 0.5) != (state.etas[1:] > 0.5))
+    assert state.energy_history[-1]["z_label_changes"] == last_changed
     stages = {s.stage for s in snaps}
     assert {"setup", "q-step", "z-step", "solver"} <= stages
     n = demo.full.n_vertices
