@@ -10,6 +10,15 @@ Default: a 10,242-vertex icosphere (full) and 3 caps of it (parts), a history of
 animation frame in each mode (η; colour transfer; texture transfer), as shown by the app's
 :class:`~spfc_gui.display.Display` with rendering included (median over ``--repeat`` frames).
 ``--no-culling`` turns off the back-face culling of closed shapes (the full view) for an A/B.
+``--views native|opengl`` picks the 3D views' widget (``SPFC_GUI_VIEWS``; default: the app's).
+
+A frame is timed until its pixels are on the X server: the frame is drawn
+(:meth:`~spfc_gui.display.Display.show_frame`), Qt's pending events run (``processEvents``:
+for ``opengl`` views the paint that blits VTK's framebuffer and composites the whole window,
+whose buffer swap sends the image), then ``XSync`` on each native view's own X connection
+(returns once the X server has handled VTK's swap, which on Mesa's software GL is an image
+upload after the render finished) and a 1-pixel ``QScreen.grabWindow`` (a round trip on Qt's
+X connection: every earlier request of Qt's, the composited window included, is done).
 
 ``--match`` runs the real pipeline on the bundled demo (``fast_test_config``) as the app does
 (a solver child process driven by the worker thread; ``--in-process`` runs it in the worker
@@ -17,11 +26,15 @@ thread, the old way) and reports the gaps of a 5 ms GUI-thread heartbeat timer (
 time the GUI thread was blocked), the time from the Match click to the first solver snapshot
 and to the first η frame shown, the child's start-up time, and the time from a cancel to the
 worker's end (``--cancel-after S``: cancel S seconds after the first η frame instead).
+``--gaps`` lists every gap longer than ``--gap-ms`` (100) with the GUI thread's and the GUI
+process's CPU time in it, the garbage collections over 10 ms, and the duration of each step
+of showing the end of the run (:class:`~spfc_gui.steps.StepQueue`, one per event-loop turn).
 """
 
 from __future__ import annotations
 
 import argparse
+import gc
 import os
 import sys
 import time
@@ -79,19 +92,33 @@ def _fill_history(window, full, parts, n_frames: int) -> None:
         window.history.add_map("zoomout", f"step {s}", maps)
 
 
+def _on_screen(app, window) -> None:
+    """Return once what was drawn is on the X server (see the module docstring)."""
+    from spfc_gui.native_view import x_sync
+
+    app.processEvents()
+    displays = {v.plotter.x_display_address() for v in window.shape_views if v.native}
+    for address in displays - {None}:
+        x_sync(address)
+    window.screen().grabWindow(window.winId(), 0, 0, 1, 1)
+
+
 def _time_frames(app, window, indices, repeat: int) -> str:
-    """Median ms of one frame: colours + VTK render, and with Qt's repaint (processEvents)."""
+    """Median ms of one frame: colours + VTK render, and until the pixels are on screen."""
     render, total = [], []
     for i in range(repeat):
         idx = indices[i % len(indices)]
         t0 = time.perf_counter()
         window.display.show_frame(window.history, idx)
         t1 = time.perf_counter()
-        app.processEvents()
+        _on_screen(app, window)
         t2 = time.perf_counter()
         render.append(t1 - t0)
         total.append(t2 - t0)
-    return f"{np.median(render) * 1e3:6.1f} ms  (with Qt repaint: {np.median(total) * 1e3:6.1f} ms)"
+    return (
+        f"{np.median(render) * 1e3:6.1f} ms  (until on screen: {np.median(total) * 1e3:6.1f} ms, "
+        f"p90 {np.percentile(total, 90) * 1e3:6.1f} ms)"
+    )
 
 
 def bench_frames(args) -> None:
@@ -100,7 +127,10 @@ def bench_frames(args) -> None:
     if args.no_culling:  # the views before back-face culling of closed shapes
         for view in window.shape_views:
             view.plotter.actors["shape"].prop.culling = "none"
-    print(f"back-face culling: {[v.culling and not args.no_culling for v in window.shape_views]}")
+    print(
+        f"views: {window.full_view.backend}; back-face culling: "
+        f"{[v.culling and not args.no_culling for v in window.shape_views]}"
+    )
     _fill_history(window, full, parts, args.frames)
     h = window.history
     eta_idx = [i for i in range(len(h)) if not h[i].is_map]
@@ -146,13 +176,25 @@ def bench_match(args) -> None:
     def beat() -> None:
         now, cpu, proc = time.perf_counter(), time.thread_time(), time.process_time()
         gaps.append(now - last[0])
-        if gaps[-1] > 0.1 and len(gaps) > 1:
+        if gaps[-1] > args.gap_ms / 1e3 and len(gaps) > 1:
             long_gaps.append((now, gaps[-1], cpu - last[1], proc - last[2], stage[0]))
         last[:] = [now, cpu, proc]
 
     timer = QTimer()
     timer.setInterval(5)
     timer.timeout.connect(beat)
+    collections: list[tuple] = []  # (end time, generation, seconds) of slow garbage collections
+    gc_start = [0.0]
+
+    def on_gc(phase: str, info: dict) -> None:
+        if phase == "start":
+            gc_start[0] = time.perf_counter()
+        elif time.perf_counter() - gc_start[0] > 0.01:
+            collections.append(
+                (time.perf_counter(), info["generation"], time.perf_counter() - gc_start[0])
+            )
+
+    gc.callbacks.append(on_gc)
     ended = []
     window.run_ended.connect(ended.append)
     if args.in_process:
@@ -189,6 +231,7 @@ def bench_match(args) -> None:
     timer.stop()
     g = np.array(gaps[1:]) * 1e3
     mode = "in the worker thread" if args.in_process else "in a child process"
+    mode += f", {window.full_view.backend} views"
     print(
         f"match on the demo {mode} ({ended[0]}) in {time.perf_counter() - t0:.1f} s, "
         f"{len(window.history)} frames recorded"
@@ -217,6 +260,13 @@ def bench_match(args) -> None:
                 f"  gap {gap * 1e3:6.0f} ms ending at {end - t0:6.2f} s: GUI thread CPU "
                 f"{cpu * 1e3:4.0f} ms, GUI process CPU {proc * 1e3:4.0f} ms (stage {st})"
             )
+        for end, gen, dt in collections:
+            print(
+                f"  garbage collection (generation {gen}) {dt * 1e3:5.0f} ms "
+                f"ending at {end - t0:6.2f} s"
+            )
+        steps = ", ".join(f"{name} {dt * 1e3:.0f}" for name, dt in window.steps.timings)
+        print(f"  steps showing the end of the run (ms): {steps}")
     window.close()
 
 
@@ -229,9 +279,13 @@ def main() -> None:
     parser.add_argument("--no-culling", action="store_true", help="frames without culling")
     parser.add_argument("--in-process", action="store_true", help="--match in the worker thread")
     parser.add_argument("--cancel-after", type=float, default=None, help="--match: cancel")
-    parser.add_argument("--gaps", action="store_true", help="--match: list gaps > 100 ms")
+    parser.add_argument("--gaps", action="store_true", help="--match: list the long gaps")
+    parser.add_argument("--gap-ms", type=float, default=100.0, help="--gaps: list gaps > this")
     parser.add_argument("--settings", default="/tmp/spfc_bench_gui_settings.ini")
+    parser.add_argument("--views", choices=("native", "opengl"), help="3D view widget")
     args = parser.parse_args()
+    if args.views:
+        os.environ["SPFC_GUI_VIEWS"] = args.views
     if args.match:
         bench_match(args)
     else:

@@ -8,7 +8,8 @@ shape.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -64,6 +65,7 @@ class Display:
         self._colors: NDArray[np.float32] | None = None
         self.texture = pv.Texture(coloring.checkerboard())
         self._state: dict[int, object] = {}
+        self._deferred: list[ShapeView] | None = None
 
     @property
     def part_views(self) -> list[ShapeView]:
@@ -94,8 +96,24 @@ class Display:
         if self._state.get(id(view)) == key:
             return
         draw()
-        view.render()
+        if self._deferred is None:
+            view.render()
+        elif view not in self._deferred:
+            self._deferred.append(view)
         self._state[id(view)] = key
+
+    @contextmanager
+    def deferred_renders(self) -> Iterator[list[ShapeView]]:
+        """Within the block, update the views' arrays but do not render: the views that need a
+        render are collected in the yielded list (the caller renders them, e.g. one per
+        event-loop turn, so that no single step blocks the GUI thread for long)."""
+        outer, self._deferred = self._deferred, []
+        try:
+            yield self._deferred
+        finally:
+            if outer is not None:  # nested: the outer block renders them
+                outer.extend(v for v in self._deferred if v not in outer)
+            self._deferred = outer
 
     def _plain(self, view: ShapeView) -> None:
         self._put(view, "plain", lambda: view.show_plain(render=False))

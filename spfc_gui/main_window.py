@@ -11,14 +11,15 @@ every :data:`LIVE_INTERVAL_MS`.
 
 from __future__ import annotations
 
+import gc
 import logging
 import time
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
-from PySide6.QtCore import QSettings, Qt, QThread, QTimer, Signal
-from PySide6.QtGui import QAction, QCloseEvent, QKeySequence
+from PySide6.QtCore import QPoint, QRect, QSettings, QSize, Qt, QThread, QTimer, Signal
+from PySide6.QtGui import QAction, QCloseEvent, QImage, QKeySequence, QPainter, QPixmap
 from PySide6.QtWidgets import (
     QApplication,
     QCheckBox,
@@ -48,6 +49,7 @@ from .history import History
 from .inspection import ErrorCurve, IouTable
 from .model import ProblemModel, load_shapes
 from .params import ParametersPanel, make_settings
+from .steps import StepQueue
 from .timeline import Timeline
 from .views import CameraLink, PartsGrid, ShapeView
 from .worker import STARTING_MESSAGE, MatchWorker, RunOutput, start_worker
@@ -59,6 +61,9 @@ GT_FILTER = "Ground truth (*.map *.baryc_gt *.baryc_gt_sym *.gz);;All files (*)"
 LIVE_INTERVAL_MS = 50
 """Live η display refresh: at most 20 frames per second (fewer when frames are slow)."""
 CLOSE_WAIT_MS = 10_000
+STAGE_LABEL_LINES = 3
+"""The stage text under the progress bar has a fixed height of this many lines: a text of
+another height would resize the docks, and the error-curve figure with them."""
 OVERLAY_TEXT = {
     "timeline": "Timeline (η / transfer)",
     "tpfpfn": "TP / FP / FN",
@@ -113,6 +118,8 @@ class MainWindow(QMainWindow):
         self.thread: QThread | None = None
         self._outcome = ""
         self._live_dirty = False
+        self.steps = StepQueue(self)
+        """Steps of showing a finished run, one per event-loop turn (see :meth:`_finish_run`)."""
         self.last_pick: dict | None = None
         self._gt_paths: dict[int, str] = {}
         self.setWindowTitle("SPFC")
@@ -161,8 +168,19 @@ class MainWindow(QMainWindow):
         self.progress.setValue(0)
         self.progress.setFormat("idle")
         self.progress.setTextVisible(True)
+        # its size hint follows the text ("starting solver process…"): a longer text would widen
+        # the dock, resize every 3D view and re-render them all at once
+        self.progress.setSizePolicy(QSizePolicy.Policy.Ignored, QSizePolicy.Policy.Fixed)
         self.stage_label = QLabel("", self)
         self.stage_label.setWordWrap(True)
+        self.stage_label.setAlignment(Qt.AlignmentFlag.AlignLeft | Qt.AlignmentFlag.AlignTop)
+        margins = self.stage_label.contentsMargins()
+        self.stage_label.setFixedHeight(
+            STAGE_LABEL_LINES * self.stage_label.fontMetrics().lineSpacing()
+            + margins.top()
+            + margins.bottom()
+        )
+        self.stage_label.setSizePolicy(QSizePolicy.Policy.Ignored, QSizePolicy.Policy.Fixed)
         buttons = QHBoxLayout()
         buttons.addWidget(self.match_button)
         buttons.addWidget(self.cancel_button)
@@ -534,13 +552,15 @@ class MainWindow(QMainWindow):
 
     @property
     def is_running(self) -> bool:
-        """True while a worker thread exists."""
-        return self.thread is not None
+        """True while a worker thread exists, or while a finished run is being shown."""
+        return self.thread is not None or self.steps.busy
 
     def start_match(self) -> bool:
         """Check the problem, then run the solver and refinement in a worker thread."""
         from spfc_core.pipeline import check_problem
 
+        if self.thread is None and self.steps.busy:
+            self.steps.run_all()  # the previous run is still being shown: finish that first
         if self.is_running:
             return False
         full, parts = self.model.full, list(self.model.parts)
@@ -616,15 +636,18 @@ class MainWindow(QMainWindow):
         # QProgressBar.setValue repaints synchronously, and with the views' QOpenGLWidgets a
         # repaint composites the whole window (about 25 ms on software GL) once per snapshot:
         # disable updates around it so that it becomes one ordinary, coalesced update
-        self.progress.setUpdatesEnabled(False)
-        try:
-            self.progress.setValue(int(1000 * _progress_fraction(snap, cfg)))
-            self.progress.setFormat(f"{snap.stage} · %p%")
-        finally:
-            self.progress.setUpdatesEnabled(True)
+        self._set_progress(int(1000 * _progress_fraction(snap, cfg)), f"{snap.stage} · %p%")
         energy = snap.energies.get("total") if snap.energies else None
         extra = f" · E = {energy:.4g}" if energy is not None else ""
         self.stage_label.setText(f"{label}{extra}\n{snap.message}".strip())
+
+    def _set_progress(self, value: int, text: str) -> None:
+        self.progress.setUpdatesEnabled(False)  # see _show_progress
+        try:
+            self.progress.setValue(value)
+            self.progress.setFormat(text)
+        finally:
+            self.progress.setUpdatesEnabled(True)
 
     def _show_live(self) -> None:
         """Live timer: show the latest frame (≤ 20 fps)."""
@@ -642,10 +665,21 @@ class MainWindow(QMainWindow):
         self.timeline.label.setText(f"{last + 1} frames · live")
 
     def _on_run_finished(self, output: RunOutput) -> None:
+        """The result arrived: show it in short steps (the run ends in :meth:`_finish_run`)."""
         if self._closed:
             return
         self._outcome = "finished"
+        self._step("result", lambda: self._show_result(output))
+        self._step("result texts", lambda: self._show_result_texts(output))
+
+    def _step(self, name: str, step) -> None:
+        """Queue one step of showing a run's end; it is skipped once the window closed."""
+        self.steps.add(name, lambda: None if self._closed else step())
+
+    def _show_result(self, output: RunOutput) -> None:
         self.model.set_result(output.result, output.evaluation, output.thresholds, output.report)
+
+    def _show_result_texts(self, output: RunOutput) -> None:
         t = output.result.timings
         self.statusBar().showMessage(
             f"Match finished in {t.get('total', float('nan')):.1f} s "
@@ -653,8 +687,7 @@ class MainWindow(QMainWindow):
             f"refinement {t.get('refine', float('nan')):.1f} s)",
             20000,
         )
-        self.progress.setValue(1000)
-        self.progress.setFormat("done")
+        self._set_progress(1000, "done")
         self.stage_label.setText(f"finished in {t.get('total', float('nan')):.1f} s")
         self.run_finished.emit(output)
 
@@ -684,17 +717,25 @@ class MainWindow(QMainWindow):
             worker.deleteLater()
         if self._closed:
             return
-        self._set_running(False)
-        self._after_run()
-        self.run_ended.emit(self._outcome or "failed")
+        self._step("last frame", self._show_last_frame)
 
-    def _after_run(self) -> None:
-        """Enable the replay on the last frame."""
+    def _show_last_frame(self) -> None:
+        """Put the replay on the last frame; its views render in steps of their own, then the
+        run ends (:meth:`_finish_run`)."""
         n = len(self.history)
-        self.timeline.set_enabled(n > 0)
+        views: list[ShapeView] = []
         if n:
             self.timeline.set_count(n)
-            self.show_frame(n - 1)
+            with self.display.deferred_renders() as views:
+                frame = self.display.show_frame(self.history, n - 1)
+            self.timeline.label.setText(f"{n} / {n} · {frame.label}")
+        for view in views:
+            self._step("render view", view.render)
+        self._step("end of run", self._finish_run)
+
+    def _finish_run(self) -> None:
+        self._set_running(False)  # replay, Match and the menus enabled again
+        self.run_ended.emit(self._outcome or "failed")
 
     # ---- frames and display modes --------------------------------------------------------
 
@@ -836,6 +877,42 @@ class MainWindow(QMainWindow):
         if linked and self.shape_views:
             self.camera_link.sync_from(0, render=True)
 
+    def grab(self, rectangle: QRect | None = None) -> QPixmap:
+        """``QWidget.grab``, with the pictures of the native 3D views painted in.
+
+        VTK draws a native view straight into its own window, never into Qt's backing store,
+        so Qt's grab has nothing there; each such view is rendered and read back
+        (:meth:`~spfc_gui.views.ShapeView.screenshot`) and drawn at its place in the grab.
+        """
+        rect = QRect(QPoint(0, 0), QSize(-1, -1)) if rectangle is None else QRect(rectangle)
+        native = [
+            v
+            for v in self.shape_views
+            if v.native and not getattr(v.plotter, "_closed", True) and v.plotter.isVisible()
+        ]
+        for view in native:  # Qt's grab paints them too: nothing to render for it
+            view.plotter.skip_paint = True
+        try:
+            pixmap = super().grab(rect)
+        finally:
+            for view in native:
+                view.plotter.skip_paint = False
+        if not native:
+            return pixmap
+        origin = rect.topLeft() if rect.isValid() else QPoint(0, 0)
+        painter = QPainter(pixmap)
+        try:
+            for view in native:
+                image = np.ascontiguousarray(view.screenshot())
+                h, w = image.shape[:2]
+                qimage = QImage(image.data, w, h, 3 * w, QImage.Format.Format_RGB888)
+                widget = view.plotter
+                top_left = widget.mapTo(self, QPoint(0, 0)) - origin
+                painter.drawImage(QRect(top_left, widget.size()), qimage)
+        finally:
+            painter.end()
+        return pixmap
+
     def save_screenshot(self, path: str | Path) -> Path:
         """Render every view and save a PNG of the whole window (atomically).
 
@@ -848,6 +925,7 @@ class MainWindow(QMainWindow):
         if path.suffix.lower() != ".png":
             path = path.with_name(path.name + ".png")
         self.render_all()
+        self.error_curve.wait_rendered()
         QApplication.processEvents()
         image = self.grab()
 
@@ -930,6 +1008,7 @@ class MainWindow(QMainWindow):
         if self._closed:
             return
         self._closed = True
+        self.steps.clear()  # a finished run still being shown: the rest would touch closed views
         self._stop_worker()
         self._live_timer.stop()
         self.timeline.pause()
@@ -955,6 +1034,11 @@ class MainWindow(QMainWindow):
                 CLOSE_WAIT_MS // 1000,
             )
 
+    def showEvent(self, event) -> None:  # noqa: N802 (Qt name)
+        super().showEvent(event)
+        if not _gc_state["frozen"]:
+            QTimer.singleShot(0, freeze_long_lived_objects)
+
     def closeEvent(self, event: QCloseEvent) -> None:  # noqa: N802 (Qt name)
         """Cancel a run and wait for it, then close the plotters."""
         self.close_plotters()
@@ -962,6 +1046,32 @@ class MainWindow(QMainWindow):
 
 
 # ---- helpers -------------------------------------------------------------------------------
+
+_gc_state = {"frozen": False}
+
+
+def freeze_long_lived_objects() -> None:
+    """Collect garbage once, then exempt every object alive now from later collections.
+
+    After start-up the GUI process holds about 230,000 long-lived, GC-tracked Python objects
+    (Qt, VTK, pyvista, matplotlib, scipy wrappers and modules): a full collection of them
+    took 75 ms at the start of a Match (``bench_gui.py --match --gaps``; 120–145 ms on a
+    busier machine), in whichever thread happened to allocate, and blocked the GUI thread.
+    ``gc.freeze()`` moves them to the permanent generation, so later collections only look
+    at what was created since (under 1 ms). Done once per process, when the first window is
+    shown (the one-time collection is part of the start-up).
+    """
+    if _gc_state["frozen"]:
+        return
+    _gc_state["frozen"] = True
+    t0 = time.perf_counter()
+    gc.collect()
+    gc.freeze()
+    log.debug(
+        "gc.freeze: %d objects frozen in %.0f ms",
+        gc.get_freeze_count(),
+        1e3 * (time.perf_counter() - t0),
+    )
 
 
 def _local_paths(mime) -> list[str]:

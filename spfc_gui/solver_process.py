@@ -448,6 +448,24 @@ def child_main() -> None:
     except Exception as exc:  # noqa: BLE001 (e.g. an unpicklable result)
         channel.send(("failed", *failure_message(exc)))
     channel.close()
+    _exit_now()
+
+
+def _exit_now() -> None:
+    """End the child without interpreter finalization.
+
+    The stdin watcher (a daemon thread) is blocked in a read of ``sys.stdin``; finalization
+    closing that buffered stream while the thread holds its lock aborts the process ("Fatal
+    Python error: _enter_buffered_busy: could not acquire lock for <stdin> at interpreter
+    shutdown", seen once in two demo runs), after the result was sent, with a core-dump
+    message on the GUI's stderr. Everything the parent needs has been sent by then.
+    """
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError, AttributeError):
+            pass
+    os._exit(0)
 
 
 def _stats(t0: float, throttle: SnapshotThrottle) -> dict[str, Any]:

@@ -8,15 +8,17 @@ up with the solver's vertex indices. All methods must run in the GUI thread.
 
 from __future__ import annotations
 
+import logging
 import math
+import os
 from collections.abc import Callable, Sequence
 from html import escape
 
 import numpy as np
 import pyvista as pv
 from PySide6.QtCore import Qt, QTimer
+from PySide6.QtGui import QGuiApplication
 from PySide6.QtWidgets import QFrame, QGridLayout, QLabel, QVBoxLayout, QWidget
-from pyvistaqt import QtInteractor
 
 from spfc_core import Shape
 
@@ -27,6 +29,50 @@ MESH_ACTOR = "shape"
 
 MARKER_ACTOR = "marker"
 """Actor name of the picked-vertex marker."""
+
+VIEW_BACKEND_ENV = "SPFC_GUI_VIEWS"
+"""Environment variable choosing the 3D views' widget: ``native`` or ``opengl``."""
+
+VIEW_BACKENDS = ("native", "opengl")
+"""``native``: :class:`~spfc_gui.native_view.NativeInteractor`, VTK draws into a native child
+window (the default on X11: no whole-window composition per frame, see that module).
+``opengl``: pyvistaqt's ``QtInteractor``, a ``QOpenGLWidget`` that Qt composites (works on
+every platform, Wayland included)."""
+
+NATIVE_PLATFORMS = ("xcb",)
+"""Qt platforms where ``native`` is the default (the only one tested)."""
+
+log = logging.getLogger(__name__)
+
+
+def view_backend() -> str:
+    """The backend of new views: :data:`VIEW_BACKEND_ENV` if set, else ``native`` on the
+    platforms of :data:`NATIVE_PLATFORMS` and ``opengl`` elsewhere (needs a ``QApplication``)."""
+    value = os.environ.get(VIEW_BACKEND_ENV, "").strip().lower()
+    if value in VIEW_BACKENDS:
+        return value
+    if value:
+        log.warning(
+            "%s=%r is not one of %s; using the default", VIEW_BACKEND_ENV, value, VIEW_BACKENDS
+        )
+    platform = QGuiApplication.platformName() if QGuiApplication.instance() else ""
+    return "native" if platform.split(":")[0] in NATIVE_PLATFORMS else "opengl"
+
+
+def make_plotter(parent: QWidget, backend: str | None = None):
+    """A plotter widget of ``backend`` (:func:`view_backend` by default): no MSAA (about 4x per
+    frame on software GL), one headlight instead of the light kit, no auto-render timer."""
+    backend = backend or view_backend()
+    if backend == "native":
+        from .native_view import NativeInteractor
+
+        plotter = NativeInteractor(parent, multi_samples=0, lighting="none")
+    else:
+        from pyvistaqt import QtInteractor
+
+        plotter = QtInteractor(parent, auto_update=False, multi_samples=0, lighting="none")
+    plotter.add_light(pv.Light(light_type="headlight", intensity=1.0))
+    return plotter
 
 
 def shape_to_polydata(shape: Shape) -> pv.PolyData:
@@ -84,9 +130,13 @@ class ShapeView(QFrame):
     placeholder : str
         Text shown in the view while no shape is set.
     parent : QWidget, optional
+    backend : str, optional
+        One of :data:`VIEW_BACKENDS` (:func:`view_backend` by default).
     """
 
-    def __init__(self, placeholder: str = "", parent: QWidget | None = None) -> None:
+    def __init__(
+        self, placeholder: str = "", parent: QWidget | None = None, backend: str | None = None
+    ) -> None:
         super().__init__(parent)
         self.setFrameShape(QFrame.Shape.StyledPanel)
         self.shape: Shape | None = None
@@ -96,14 +146,14 @@ class ShapeView(QFrame):
         self.culling = False
         self.marked_vertex: int | None = None
         self._texture: pv.Texture | None = None
+        self._texture_source: pv.Texture | None = None
         self._placeholder = placeholder
         self._details = ""
         self._pick_callback: Callable[[ShapeView, int], None] | None = None
         self.title = QLabel(self)
         self.title.setTextFormat(Qt.TextFormat.RichText)
-        # MSAA costs about 4x per frame on software GL; one headlight instead of the light kit
-        self.plotter = QtInteractor(self, auto_update=False, multi_samples=0, lighting="none")
-        self.plotter.add_light(pv.Light(light_type="headlight", intensity=1.0))
+        self.backend = backend or view_backend()
+        self.plotter = make_plotter(self, self.backend)
         self.plotter.set_background(palette.BACKGROUND)
         layout = QVBoxLayout(self)
         layout.setContentsMargins(2, 2, 2, 2)
@@ -164,8 +214,11 @@ class ShapeView(QFrame):
         if self.mesh is None:
             return
         self.mesh.active_texture_coordinates = np.asarray(uv, dtype=np.float32)
-        if self.mode != "texture" or texture is not self._texture:
-            self._texture = texture
+        if self.mode != "texture" or texture is not self._texture_source:
+            self._texture_source = texture
+            # a native view has an OpenGL context of its own (QOpenGLWidgets share one): a
+            # vtkTexture uploaded by another view is not valid here and draws as flat red
+            self._texture = texture.copy() if self.native else texture
             self._add_surface("texture")
         if render:
             self.render()
@@ -267,6 +320,11 @@ class ShapeView(QFrame):
         """``(h, w, 3)`` uint8 image of this view (renders first)."""
         self.render()
         return self.plotter.screenshot(return_img=True)
+
+    @property
+    def native(self) -> bool:
+        """True when VTK draws into a native window (Qt's grabs cannot see it)."""
+        return self.backend == "native"
 
     def close_plotter(self) -> None:
         """Release the VTK render window; the view must not be used afterwards."""

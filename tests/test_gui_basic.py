@@ -13,7 +13,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from PySide6.QtCore import QPoint, Qt
 from PySide6.QtGui import QImage
+from PySide6.QtTest import QTest
 from PySide6.QtWidgets import QFileDialog, QMessageBox
 
 from spfc_core import load_mesh
@@ -22,6 +24,7 @@ from spfc_gui.app import build_parser, find_demo, main
 from spfc_gui.main_window import MainWindow
 from spfc_gui.model import ProblemModel, load_shapes
 from spfc_gui.params import SETTINGS_ENV
+from spfc_gui.views import VIEW_BACKEND_ENV, VIEW_BACKENDS
 
 from .meshgen import icosphere, write_off
 
@@ -219,12 +222,20 @@ def test_bad_mesh_shows_error_and_app_stays_usable(
     assert len(window.parts_grid.views) == len(part_paths)
 
 
-def test_close_releases_every_plotter(qtbot, small_problem) -> None:
+@pytest.mark.parametrize(
+    "backend",
+    [pytest.param(b, marks=[pytest.mark.gui] if b == "native" else []) for b in VIEW_BACKENDS],
+)
+def test_close_releases_every_plotter(qtbot, small_problem, backend, monkeypatch) -> None:
+    monkeypatch.setenv(VIEW_BACKEND_ENV, backend)
     full_path, part_paths = small_problem
     window = _show(qtbot, full_path, part_paths)
+    assert all(v.backend == backend for v in window.shape_views)
     plotters = [v.plotter for v in window.shape_views]
     assert window.close()
     assert all(p._closed for p in plotters)
+    if backend == "native":  # VTK's render window (and its own X connection) is released
+        assert all(p._RenderWindow is None and p.render_window is None for p in plotters)
     window.close_plotters()  # idempotent
     shapes, _ = load_shapes(part_paths)
     window.model.add_parts(shapes)  # the closed window no longer observes the model
@@ -244,9 +255,12 @@ def test_cli_parser_and_bad_file(bad_mesh, capsys) -> None:
 
 
 @pytest.mark.gui
-def test_window_grab_is_not_blank(qtbot, small_problem) -> None:
+@pytest.mark.parametrize("backend", VIEW_BACKENDS)
+def test_window_grab_is_not_blank(qtbot, small_problem, backend, monkeypatch) -> None:
+    monkeypatch.setenv(VIEW_BACKEND_ENV, backend)
     full_path, part_paths = small_problem
     window = _show(qtbot, full_path, part_paths)
+    assert window.full_view.backend == backend
     grab = _to_array(window.grab().toImage())
     _assert_not_blank(grab, "window grab")
     for view in window.shape_views:
@@ -258,6 +272,56 @@ def test_window_grab_is_not_blank(qtbot, small_problem) -> None:
         want = np.array(palette.hex_to_rgb(view.color))
         got = np.median(fg, axis=0)
         assert np.argmax(got) == np.argmax(want), (view.shape.name, got, want)
+
+
+@pytest.mark.gui
+@pytest.mark.parametrize("backend", VIEW_BACKENDS)
+def test_right_click_picks_the_visible_vertex(qtbot, small_problem, backend, monkeypatch) -> None:
+    """A real right click on the full view (Qt event → VTK interactor → pyvista picking)."""
+    monkeypatch.setenv(VIEW_BACKEND_ENV, backend)
+    full_path, part_paths = small_problem
+    window = _show(qtbot, full_path, part_paths)
+    view = window.full_view
+    widget = view.plotter
+    center = QPoint(widget.width() // 2, widget.height() // 2)
+    QTest.mouseClick(widget, Qt.MouseButton.RightButton, Qt.KeyboardModifier.NoModifier, center)
+    qtbot.waitUntil(lambda: window.last_pick is not None, timeout=5000)
+    vertex = window.last_pick["full_vertex"]
+    assert vertex is not None and view.marked_vertex == vertex
+    # the sphere is centred at the origin: the picked vertex faces the camera
+    cam = view.camera
+    toward_camera = np.subtract(cam.position, cam.focal_point)
+    point = view.mesh.points[vertex] - np.asarray(cam.focal_point)
+    assert np.dot(point, toward_camera) > 0
+
+
+@pytest.mark.gui
+@pytest.mark.parametrize("backend", VIEW_BACKENDS)
+def test_mouse_drag_rotates_the_linked_views(qtbot, small_problem, backend, monkeypatch) -> None:
+    """A real left-button drag on the full view turns it, and the linked part views with it."""
+    monkeypatch.setenv(VIEW_BACKEND_ENV, backend)
+    full_path, part_paths = small_problem
+    window = _show(qtbot, full_path, part_paths)
+    full_cam, part_cam = window.full_view.camera, window.parts_grid.views[0].camera
+
+    def direction(cam) -> np.ndarray:
+        d = np.subtract(cam.position, cam.focal_point)
+        return d / np.linalg.norm(d)
+
+    before = direction(full_cam)
+    widget = window.full_view.plotter
+    start = QPoint(widget.width() // 2, widget.height() // 2)
+    QTest.mousePress(widget, Qt.MouseButton.LeftButton, Qt.KeyboardModifier.NoModifier, start)
+    for step in range(1, 9):
+        QTest.mouseMove(widget, start + QPoint(12 * step, 4 * step))
+        qtbot.wait(10)
+    QTest.mouseRelease(
+        widget, Qt.MouseButton.LeftButton, Qt.KeyboardModifier.NoModifier, start + QPoint(96, 32)
+    )
+    qtbot.wait(50)
+    after = direction(full_cam)
+    assert np.degrees(np.arccos(np.clip(before @ after, -1, 1))) > 5, "the drag did not rotate"
+    qtbot.waitUntil(lambda: np.allclose(direction(part_cam), after, atol=1e-6), timeout=3000)
 
 
 @pytest.mark.gui

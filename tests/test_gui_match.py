@@ -43,7 +43,7 @@ from spfc_gui.solver_process import (
 from spfc_gui.worker import CANCEL_KILL_S, MatchWorker, start_worker
 
 from .meshgen import icosphere, write_off
-from .test_gui_basic import PNG_MAGIC, _assert_not_blank, _to_array, _view_pixels
+from .test_gui_basic import PNG_MAGIC, _assert_not_blank, _foreground, _to_array, _view_pixels
 
 pytestmark = pytest.mark.timeout(600)
 
@@ -95,7 +95,9 @@ class Recorder:
         self.snapshots = 0
         self.seen: list[tuple[str, int, int]] = []  # (stage, outer, inner) in arrival order
         self.child_info: dict = {}
+        self.output = None  # the RunOutput of run_finished
         window.run_ended.connect(self.outcomes.append)
+        window.run_finished.connect(lambda output: setattr(self, "output", output))
 
     def sample(self) -> None:
         mesh = self.window.full_view.mesh
@@ -411,6 +413,11 @@ def test_screenshots_of_each_mode_are_not_blank(demo_run, tmp_path) -> None:
         full = _view_pixels(window, grab, window.full_view)[::2, ::2]
         _assert_not_blank(full, f"{name}: full view")
         grabs[name] = full
+        if name == "texture":  # every view shows the checkerboard (green ≥ 0.35 × red in it)
+            for view in window.shape_views:
+                fg = _foreground(_view_pixels(window, grab, view))
+                ratio = np.median(fg[:, 1] / np.maximum(fg[:, 0], 1.0))
+                assert ratio > 0.3, f"{view.shape.name}: texture not drawn (green/red {ratio:.2f})"
     assert not np.array_equal(grabs["eta"], grabs["tpfpfn"])
     assert not np.array_equal(grabs["colour"], grabs["texture"])
     window.set_transfer("colour")
@@ -476,6 +483,70 @@ def test_close_during_a_run_cancels_and_waits(qapp, tmp_path) -> None:
     assert all(p._closed for p in plotters)
     for _ in range(20):  # queued snapshots arriving after close are ignored
         QApplication.processEvents()
+
+
+def _queue_a_finished_run(window: MainWindow, output) -> None:
+    """Hand ``window`` a finished run as its worker would (result, then the thread's end)."""
+    window._on_run_finished(output)
+    window._on_thread_finished()
+
+
+def test_the_end_of_a_run_is_shown_in_short_steps(demo_run, tmp_path) -> None:
+    run_window, rec = demo_run
+    window = _demo_window(tmp_path)
+    window.history = run_window.history  # the recorded frames of that run (numpy only)
+    ended: list[str] = []
+    window.run_ended.connect(ended.append)
+    _queue_a_finished_run(window, rec.output)
+    # nothing is shown yet: it happens over the next event-loop turns
+    assert window.steps.busy and window.is_running and window.model.result is None
+    _wait(lambda: ended, 30, "the run to end")
+    assert ended == ["finished"] and not window.steps.busy and not window.is_running
+    assert window.model.result is rec.output.result
+    assert window.iou_table.rowCount() == window.model.n_parts + 1
+    assert window.match_button.isEnabled()
+    names = [name for name, _ in window.steps.timings]
+    assert names[:3] == ["result", "result texts", "last frame"] and names[-1] == "end of run"
+    # the last frame's views render one per step (here the full view and the parts)
+    assert names.count("render view") == len(window.shape_views)
+    n = len(window.history)
+    assert window.timeline.count == n and window.timeline.index == n - 1
+    assert window.timeline.slider.isEnabled()
+    window.close()
+
+
+def test_close_while_the_end_of_a_run_is_shown(demo_run, tmp_path) -> None:
+    _, rec = demo_run
+    window = _demo_window(tmp_path)
+    ended: list[str] = []
+    window.run_ended.connect(ended.append)
+    _queue_a_finished_run(window, rec.output)
+    window.steps._run_one()  # part of the sequence has run
+    assert window.steps.busy
+    plotters = [v.plotter for v in window.shape_views]
+    assert window.close()
+    assert not window.steps.busy  # the rest is dropped: it would touch closed views
+    assert all(p._closed for p in plotters)
+    for _ in range(20):
+        QApplication.processEvents()
+        time.sleep(0.005)
+    assert ended == []
+
+
+def test_match_while_the_end_of_a_run_is_shown(demo_run, tmp_path) -> None:
+    _, rec = demo_run
+    window = _demo_window(tmp_path)
+    ended: list[str] = []
+    window.run_ended.connect(ended.append)
+    _queue_a_finished_run(window, rec.output)
+    assert window.steps.busy
+    assert window.start_match()  # finishes showing the previous run first, then starts
+    assert ended == ["finished"]
+    assert window.thread is not None and window.model.result is None
+    window.cancel_match()
+    _wait(lambda: len(ended) == 2, 30, "the cancelled run to end")
+    assert ended[1] == "cancelled"
+    window.close()
 
 
 def _inject_child_setup(monkeypatch, setup) -> None:
