@@ -12,6 +12,8 @@ for the variants
   (:attr:`~spfc_core.hamiltonian.HamiltonianConfig.sharpness`);
 * ``calibrated``  R_part with the defect-corrected reduced model
   (:attr:`~spfc_core.hamiltonian.HamiltonianConfig.calibrate`);
+* ``soft``        soft z-step starts (``reloc_z = 0.3``) with R_part at sharpness 2;
+* ``soft-no-rpart`` the same without R_part (γ1 = 0);
 * ``proposal``    the initial descriptor-vote proposal alone (IoU of ``Z_init``, from the full run).
 
 Every row also records, per outer iteration, the IoU at the start of the z-step (after the
@@ -69,6 +71,13 @@ def variant_config(name: str) -> SolverConfig:
         return dataclasses.replace(
             cfg, hamiltonian=dataclasses.replace(cfg.hamiltonian, calibrate=True)
         )
+    if name in ("soft", "soft-no-rpart"):
+        soft = dataclasses.replace(
+            cfg,
+            reloc_z=0.3,
+            hamiltonian=dataclasses.replace(cfg.hamiltonian, sharpness=2.0),
+        )
+        return soft if name == "soft" else dataclasses.replace(soft, gamma1=0.0)
     if name == "wks":
         return dataclasses.replace(
             cfg, descriptors=dataclasses.replace(cfg.descriptors, kind="wks")

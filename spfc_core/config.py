@@ -106,6 +106,13 @@ class SolverConfig:
         image for the re-localisation.
     reloc_zoomout_step : int
         ZoomOut growth step of that upsampling.
+    reloc_z : float
+        |z| of the re-localised indicators the z-steps start from (0 = ``init_z``). A soft
+        start (0.3) lets the z-step move labels (median 306 changes per z-step with R_part),
+        and then R_part is what keeps the regions: mean IoU 0.812 with R_part (sharpness 2)
+        against 0.242 without, 16 of 16 problems better with it; the binary default start
+        still scores higher (0.854), because the z-step changes no labels from it
+        (BENCHMARKS.md).
     """
 
     k: int = 90
@@ -127,6 +134,7 @@ class SolverConfig:
     reloc_blend: float = 0.0
     reloc_zoomout: bool = True
     reloc_zoomout_step: int = 2
+    reloc_z: float = 0.0
     descriptors: DescriptorConfig = field(default_factory=DescriptorConfig)
     data: DataTermConfig = field(default_factory=DataTermConfig)
     hamiltonian: HamiltonianConfig = field(default_factory=HamiltonianConfig)

@@ -261,7 +261,7 @@ def relocalised_Z(state: SolverState, cfg: SolverConfig, cancel=None) -> NDArray
     masks = regions_from_scores(
         scores, np.array([p.area for p in state.parts]), full.mass, joint=cfg.joint
     )
-    return _masks_to_Z(masks, cfg.init_z)
+    return _masks_to_Z(masks, cfg.reloc_z or cfg.init_z)
 
 
 def _upsampled_map(

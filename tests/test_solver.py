@@ -189,3 +189,13 @@ def test_shrec16_multipart_dog() -> None:
     state = solve(prob.full, prob.parts, _cheap_config())
     iou = _mean_iou(prob, state)
     assert iou > 0.7, iou  # measured: 0.894 (12 s, loaded machine)
+
+
+def test_reloc_z_sets_the_z_step_start(generated) -> None:
+    cfg = dataclasses.replace(_cheap_config(), reloc_z=0.3)
+    state = solve(generated.full, generated.parts, cfg)
+    start = state.z_starts[0]
+    expected = eta_of(np.array([0.3, -0.3])).astype(np.float32)
+    assert set(np.unique(start).tolist()) == set(expected.tolist())
+    # the initial proposal keeps init_z
+    assert np.allclose(np.abs(state.Z_init), cfg.init_z)
