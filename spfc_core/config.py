@@ -107,12 +107,12 @@ class SolverConfig:
     reloc_zoomout_step : int
         ZoomOut growth step of that upsampling.
     reloc_z : float
-        |z| of the re-localised indicators the z-steps start from (0 = ``init_z``). A soft
-        start (0.3) lets the z-step move labels (median 306 changes per z-step with R_part),
-        and then R_part is what keeps the regions: mean IoU 0.812 with R_part (sharpness 2)
-        against 0.242 without, 16 of 16 problems better with it; the binary default start
-        still scores higher (0.854), because the z-step changes no labels from it
-        (BENCHMARKS.md).
+        ``> 0``: soft z-step starts: after each re-localisation a vertex's own row starts at
+        ``z = reloc_z`` and the other rows share the rest of the partition of unity (0 = the
+        binary ``±init_z`` start, default). From the binary start the z-step changes no label
+        (0 in 15 of 16 shrec16-multipart problems); from ``reloc_z = 0.3`` it changes 12–208
+        per z-step with R_part, and the mean IoU is about the same (0.857 with R_part at
+        sharpness 2, 0.852 without, against 0.854 / 0.856 binary; BENCHMARKS.md).
     """
 
     k: int = 90

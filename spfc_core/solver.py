@@ -31,9 +31,9 @@ third outer iteration added 0.001 at twice the z-step time. With R_part limited 
 eigenvalues the reduced basis resolves, ``benchmarks/bench_localization.py`` gives 0.854 with
 R_part and 0.856 without (R_part on all k_h = 20 eigenvalues: 0.820 in the harness).
 From the binary re-localised start the z-step changes no label in 15 of the 16 problems
-(recorded as ``z_label_changes``; softer starts change labels but lower the IoU, a low-frequency
-update of z changed none), so the labels come from the re-localisation (BENCHMARKS.md,
-"Why R_part is neutral here").
+(recorded as ``z_label_changes``; a low-frequency update of z changed none), so the labels come
+from the re-localisation. Soft starts (``reloc_z``) let it change labels, at about the same IoU
+(BENCHMARKS.md, "Why R_part is neutral here").
 """
 
 from __future__ import annotations
@@ -215,6 +215,19 @@ def _masks_to_Z(masks: NDArray, z0: float) -> NDArray:
     return np.where(onehot, z0, -z0).astype(np.float64)
 
 
+def _masks_to_soft_Z(masks: NDArray, z0: float) -> NDArray:
+    """(m, n) part masks → Z (m + 1, n): the vertex's own row at ``+z0``, the other ``m`` rows
+    share the rest, ``η = (1 − η(z0)) / m`` each, so that Σ_i η_i = 1 (partition of unity).
+
+    ``±z0`` for small ``z0`` would start far from the partition constraint (Σ η = 1.7 at
+    ``z0 = 0.3`` with 4 rows), and its penalty then pulls every row below ½.
+    """
+    null = ~masks.any(axis=0)
+    onehot = np.vstack([null[None], masks])
+    others = (1.0 - float(eta_of(np.array([z0]))[0])) / (onehot.shape[0] - 1)
+    return np.where(onehot, z0, float(z_of(np.array([others]))[0])).astype(np.float64)
+
+
 def proposal_Z(state: SolverState, G: NDArray, F: list[NDArray], cfg: SolverConfig) -> NDArray:
     """Initial Z from descriptor-vote region proposals (:mod:`spfc_core.proposals`)."""
     from .proposals import propose_regions
@@ -261,7 +274,9 @@ def relocalised_Z(state: SolverState, cfg: SolverConfig, cancel=None) -> NDArray
     masks = regions_from_scores(
         scores, np.array([p.area for p in state.parts]), full.mass, joint=cfg.joint
     )
-    return _masks_to_Z(masks, cfg.reloc_z or cfg.init_z)
+    if cfg.reloc_z > 0:
+        return _masks_to_soft_Z(masks, cfg.reloc_z)
+    return _masks_to_Z(masks, cfg.init_z)
 
 
 def _upsampled_map(

@@ -194,8 +194,10 @@ def test_shrec16_multipart_dog() -> None:
 def test_reloc_z_sets_the_z_step_start(generated) -> None:
     cfg = dataclasses.replace(_cheap_config(), reloc_z=0.3)
     state = solve(generated.full, generated.parts, cfg)
-    start = state.z_starts[0]
-    expected = eta_of(np.array([0.3, -0.3])).astype(np.float32)
-    assert set(np.unique(start).tolist()) == set(expected.tolist())
+    start = state.z_starts[0].astype(np.float64)
+    label = float(eta_of(np.array([0.3]))[0])
+    np.testing.assert_allclose(start.max(axis=0), label, rtol=1e-6)
+    np.testing.assert_allclose(start.min(axis=0), (1 - label) / 3, rtol=1e-5)
+    np.testing.assert_allclose(start.sum(axis=0), 1.0, rtol=1e-5)  # partition of unity
     # the initial proposal keeps init_z
     assert np.allclose(np.abs(state.Z_init), cfg.init_z)
