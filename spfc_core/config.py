@@ -9,10 +9,13 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import numbers
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
+
+import numpy as np
 
 from .dataterm import DataTermConfig
 from .errors import InputError
@@ -139,6 +142,46 @@ class SolverConfig:
     data: DataTermConfig = field(default_factory=DataTermConfig)
     hamiltonian: HamiltonianConfig = field(default_factory=HamiltonianConfig)
     segmentation: SegmentationConfig = field(default_factory=SegmentationConfig)
+
+    def __post_init__(self) -> None:
+        def bad(name: str, rule: str) -> InputError:
+            return InputError(
+                f"SolverConfig.{name}", f"must be {rule}, got {getattr(self, name)!r}"
+            )
+
+        for name, lo in (
+            ("k", 1),
+            ("max_outer", 0),
+            ("z_maxiter", 1),
+            ("proposal_knn", 1),
+            ("q_maxiter_warm", 0),
+            ("reloc_rings", 0),
+            ("reloc_zoomout_step", 1),
+        ):
+            value = getattr(self, name)
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, numbers.Integral | np.integer)
+                or value < lo
+            ):
+                raise bad(name, f"an integer >= {lo}")
+        for name in ("gamma1", "tol", "reloc_z"):
+            if not _is_real(getattr(self, name)) or getattr(self, name) < 0:
+                raise bad(name, "a finite number >= 0")
+        for name in ("proposal_heat_t", "init_z", "reloc_heat_t"):
+            if not _is_real(getattr(self, name)) or getattr(self, name) <= 0:
+                raise bad(name, "a finite number > 0")
+        if not _is_real(self.reloc_blend) or not 0 <= self.reloc_blend <= 1:
+            raise bad("reloc_blend", "a number in [0, 1]")
+        if self.init not in ("proposal", "transport", "ones"):
+            raise bad("init", "'proposal', 'transport' or 'ones'")
+
+
+def _is_real(value: Any) -> bool:
+    """A finite real number (Python or numpy), not a bool or a string."""
+    if isinstance(value, bool | str | bytes) or not isinstance(value, numbers.Real | np.number):
+        return False
+    return bool(np.isfinite(float(value)))
 
 
 @dataclass

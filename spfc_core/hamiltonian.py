@@ -147,6 +147,10 @@ class HamiltonianConfig:
     def __post_init__(self) -> None:
         if self.k_h < 1:
             raise InputError("HamiltonianConfig.k_h", f"must be >= 1, got {self.k_h}")
+        if not (np.isfinite(self.sharpness) and self.sharpness > 0):
+            raise InputError(
+                "HamiltonianConfig.sharpness", f"must be a finite number > 0, got {self.sharpness}"
+            )
         if not self.tau_factor > 0:
             raise InputError("HamiltonianConfig.tau_factor", f"must be > 0, got {self.tau_factor}")
         if self.tau_reference not in ("part", "full"):

@@ -199,7 +199,9 @@ def test_garbage_mesh_exit_2_without_traceback(tmp_path):
     assert not out.exists()
 
 
-@pytest.mark.parametrize("case", ["missing", "gt_count", "bad_gt", "config", "larger_part"])
+@pytest.mark.parametrize(
+    "case", ["missing", "gt_count", "bad_gt", "config", "config_value", "larger_part"]
+)
 def test_bad_input_exit_2(small_problem, tmp_path, capsys, case):
     full, parts, gts, cfg = small_problem
     argv = ["match", str(full), *map(str, parts), "-o", str(tmp_path / "out"), "-q"]
@@ -208,6 +210,7 @@ def test_bad_input_exit_2(small_problem, tmp_path, capsys, case):
         "gt_count": "--gt: got 1 ground-truth files for 2 parts",
         "bad_gt": "bad.map: line 2 is not numeric",
         "config": "cfg.toml: unknown config key 'solverr'",
+        "config_value": "cfg.toml: invalid solver: SolverConfig.gamma1: must be a finite number",
         "larger_part": "larger part",
     }[case]
     if case == "missing":
@@ -219,6 +222,9 @@ def test_bad_input_exit_2(small_problem, tmp_path, capsys, case):
         argv += ["--gt", str(tmp_path / "bad.map"), str(gts[1])]
     elif case == "config":
         (tmp_path / "cfg.toml").write_text("[solverr]\nk = 3\n")
+        argv += ["--config", str(tmp_path / "cfg.toml")]
+    elif case == "config_value":
+        (tmp_path / "cfg.toml").write_text("[solver]\ngamma1 = -1.0\n")
         argv += ["--config", str(tmp_path / "cfg.toml")]
     elif case == "larger_part":
         big = capsule()

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import re
 import threading
 import time
 from pathlib import Path
@@ -21,7 +22,7 @@ import spfc_core.solver as solver_mod
 from spfc_core.config import SolverConfig
 from spfc_core.datasets import GroundTruth, make_multipart
 from spfc_core.demo import load_demo
-from spfc_core.errors import Cancelled
+from spfc_core.errors import Cancelled, InputError
 from spfc_core.evaluate import indicator_iou
 from spfc_core.mesh import Shape
 from spfc_core.pipeline import fast_test_config
@@ -201,3 +202,25 @@ def test_reloc_z_sets_the_z_step_start(generated) -> None:
     np.testing.assert_allclose(start.sum(axis=0), 1.0, rtol=1e-5)  # partition of unity
     # the initial proposal keeps init_z
     assert np.allclose(np.abs(state.Z_init), cfg.init_z)
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [
+        ("k", 0, "SolverConfig.k: must be an integer >= 1"),
+        ("max_outer", 1.5, "SolverConfig.max_outer: must be an integer >= 0"),
+        ("gamma1", -1.0, "SolverConfig.gamma1: must be a finite number >= 0"),
+        ("reloc_z", float("nan"), "SolverConfig.reloc_z: must be a finite number >= 0"),
+        ("init_z", 0.0, "SolverConfig.init_z: must be a finite number > 0"),
+        ("reloc_blend", 2.0, "SolverConfig.reloc_blend: must be a number in [0, 1]"),
+        ("init", "random", "SolverConfig.init: must be 'proposal', 'transport' or 'ones'"),
+    ],
+)
+def test_solver_config_rejects_bad_values(field, value, message) -> None:
+    with pytest.raises(InputError, match=re.escape(message)):
+        SolverConfig(**{field: value})
+
+
+def test_solver_config_accepts_numpy_scalars() -> None:
+    cfg = SolverConfig(k=np.int64(40), gamma1=np.float32(0.5))
+    assert cfg.k == 40 and cfg.gamma1 == 0.5
