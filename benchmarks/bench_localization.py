@@ -35,7 +35,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import os
 import sys
 import time
 import warnings
@@ -45,6 +44,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from spfc_core.bench import resolve_root  # noqa: E402
 from spfc_core.config import SolverConfig  # noqa: E402
 from spfc_core.datasets import shrec16_multipart  # noqa: E402
 from spfc_core.evaluate import indicator_iou  # noqa: E402
@@ -92,12 +92,10 @@ def main() -> None:
     ap.add_argument("--classes", default=",".join(CLASSES))
     ap.add_argument("--per-class", type=int, default=2)
     ap.add_argument("--subset", default="cuts", choices=["cuts", "holes"])
-    ap.add_argument("--data", default=os.environ.get("SPFC_DATA"))
+    ap.add_argument("--data", default=None, help="data folder (default: $SPFC_DATA)")
     args = ap.parse_args()
-    if not args.data:
-        raise SystemExit("set SPFC_DATA or pass --data (folder with shrec16_partial_train/)")
     warnings.filterwarnings("ignore")
-    root = Path(args.data) / "shrec16_partial_train"
+    root = resolve_root("shrec16-multipart", args.data)
     probs = list(
         shrec16_multipart(
             root,

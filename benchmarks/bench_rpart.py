@@ -24,7 +24,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import os
 import sys
 import warnings
 from pathlib import Path
@@ -33,6 +32,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from spfc_core.bench import resolve_root  # noqa: E402
 from spfc_core.config import SolverConfig  # noqa: E402
 from spfc_core.datasets import shrec16_multipart  # noqa: E402
 from spfc_core.hamiltonian import (  # noqa: E402
@@ -90,13 +90,11 @@ def main() -> None:
     ap.add_argument("--classes", default=",".join(CLASSES))
     ap.add_argument("--per-class", type=int, default=2)
     ap.add_argument("--rings", type=int, default=2)
-    ap.add_argument("--data", default=os.environ.get("SPFC_DATA"))
+    ap.add_argument("--data", default=None, help="data folder (default: $SPFC_DATA)")
     args = ap.parse_args()
-    if not args.data:
-        raise SystemExit("set SPFC_DATA or pass --data (folder with shrec16_partial_train/)")
     warnings.filterwarnings("ignore")
     solver_cfg = SolverConfig()
-    root = Path(args.data) / "shrec16_partial_train"
+    root = resolve_root("shrec16-multipart", args.data)
     pieces = []
     for pb in shrec16_multipart(
         root, "cuts", classes=args.classes.split(","), per_class=args.per_class, m=3, seed=0

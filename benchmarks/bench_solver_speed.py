@@ -15,7 +15,6 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import time
 import warnings
@@ -25,6 +24,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from spfc_core.bench import resolve_root  # noqa: E402
 from spfc_core.config import MatchConfig  # noqa: E402
 from spfc_core.datasets import shrec16_multipart  # noqa: E402
 from spfc_core.pipeline import match  # noqa: E402
@@ -33,12 +33,10 @@ from spfc_core.pipeline import match  # noqa: E402
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--classes", default="david,dog,horse,michael")
-    ap.add_argument("--data", default=os.environ.get("SPFC_DATA"))
+    ap.add_argument("--data", default=None, help="data folder (default: $SPFC_DATA)")
     args = ap.parse_args()
-    if not args.data:
-        raise SystemExit("set SPFC_DATA or pass --data (folder with shrec16_partial_train/)")
     warnings.filterwarnings("ignore")
-    root = Path(args.data) / "shrec16_partial_train"
+    root = resolve_root("shrec16-multipart", args.data)
     probs = list(
         shrec16_multipart(root, "cuts", classes=args.classes.split(","), per_class=1, m=3, seed=0)
     )

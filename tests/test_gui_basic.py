@@ -99,6 +99,13 @@ def _show(qtbot, full: Path | None, parts: list[Path]) -> MainWindow:
     return window
 
 
+def _show_with_backend(qtbot, small_problem, backend: str, monkeypatch) -> MainWindow:
+    """The small problem in a window whose 3D views use ``backend``."""
+    monkeypatch.setenv(VIEW_BACKEND_ENV, backend)
+    full_path, part_paths = small_problem
+    return _show(qtbot, full_path, part_paths)
+
+
 def _to_array(image: QImage) -> np.ndarray:
     """(h, w, 3) uint8 copy of a QImage."""
     image = image.convertToFormat(QImage.Format.Format_RGB888)
@@ -227,9 +234,7 @@ def test_bad_mesh_shows_error_and_app_stays_usable(
     [pytest.param(b, marks=[pytest.mark.gui] if b == "native" else []) for b in VIEW_BACKENDS],
 )
 def test_close_releases_every_plotter(qtbot, small_problem, backend, monkeypatch) -> None:
-    monkeypatch.setenv(VIEW_BACKEND_ENV, backend)
-    full_path, part_paths = small_problem
-    window = _show(qtbot, full_path, part_paths)
+    window = _show_with_backend(qtbot, small_problem, backend, monkeypatch)
     assert all(v.backend == backend for v in window.shape_views)
     plotters = [v.plotter for v in window.shape_views]
     assert window.close()
@@ -237,7 +242,7 @@ def test_close_releases_every_plotter(qtbot, small_problem, backend, monkeypatch
     if backend == "native":  # VTK's render window (and its own X connection) is released
         assert all(p._RenderWindow is None and p.render_window is None for p in plotters)
     window.close_plotters()  # idempotent
-    shapes, _ = load_shapes(part_paths)
+    shapes, _ = load_shapes(small_problem[1])
     window.model.add_parts(shapes)  # the closed window no longer observes the model
 
 
@@ -257,9 +262,7 @@ def test_cli_parser_and_bad_file(bad_mesh, capsys) -> None:
 @pytest.mark.gui
 @pytest.mark.parametrize("backend", VIEW_BACKENDS)
 def test_window_grab_is_not_blank(qtbot, small_problem, backend, monkeypatch) -> None:
-    monkeypatch.setenv(VIEW_BACKEND_ENV, backend)
-    full_path, part_paths = small_problem
-    window = _show(qtbot, full_path, part_paths)
+    window = _show_with_backend(qtbot, small_problem, backend, monkeypatch)
     assert window.full_view.backend == backend
     grab = _to_array(window.grab().toImage())
     _assert_not_blank(grab, "window grab")
@@ -278,9 +281,7 @@ def test_window_grab_is_not_blank(qtbot, small_problem, backend, monkeypatch) ->
 @pytest.mark.parametrize("backend", VIEW_BACKENDS)
 def test_right_click_picks_the_visible_vertex(qtbot, small_problem, backend, monkeypatch) -> None:
     """A real right click on the full view (Qt event → VTK interactor → pyvista picking)."""
-    monkeypatch.setenv(VIEW_BACKEND_ENV, backend)
-    full_path, part_paths = small_problem
-    window = _show(qtbot, full_path, part_paths)
+    window = _show_with_backend(qtbot, small_problem, backend, monkeypatch)
     view = window.full_view
     widget = view.plotter
     center = QPoint(widget.width() // 2, widget.height() // 2)
@@ -299,9 +300,7 @@ def test_right_click_picks_the_visible_vertex(qtbot, small_problem, backend, mon
 @pytest.mark.parametrize("backend", VIEW_BACKENDS)
 def test_mouse_drag_rotates_the_linked_views(qtbot, small_problem, backend, monkeypatch) -> None:
     """A real left-button drag on the full view turns it, and the linked part views with it."""
-    monkeypatch.setenv(VIEW_BACKEND_ENV, backend)
-    full_path, part_paths = small_problem
-    window = _show(qtbot, full_path, part_paths)
+    window = _show_with_backend(qtbot, small_problem, backend, monkeypatch)
     full_cam, part_cam = window.full_view.camera, window.parts_grid.views[0].camera
 
     def direction(cam) -> np.ndarray:

@@ -485,19 +485,25 @@ def test_close_during_a_run_cancels_and_waits(qapp, tmp_path) -> None:
         QApplication.processEvents()
 
 
-def _queue_a_finished_run(window: MainWindow, output) -> None:
-    """Hand ``window`` a finished run as its worker would (result, then the thread's end)."""
+def _window_showing_a_finished_run(
+    tmp_path: Path, output, history=None
+) -> tuple[MainWindow, list[str]]:
+    """A demo window handed a finished run as its worker would (result, then the thread's
+    end), with the list its ``run_ended`` signal appends to."""
+    window = _demo_window(tmp_path)
+    if history is not None:
+        window.history = history
+    ended: list[str] = []
+    window.run_ended.connect(ended.append)
     window._on_run_finished(output)
     window._on_thread_finished()
+    return window, ended
 
 
 def test_the_end_of_a_run_is_shown_in_short_steps(demo_run, tmp_path) -> None:
     run_window, rec = demo_run
-    window = _demo_window(tmp_path)
-    window.history = run_window.history  # the recorded frames of that run (numpy only)
-    ended: list[str] = []
-    window.run_ended.connect(ended.append)
-    _queue_a_finished_run(window, rec.output)
+    # with the recorded frames of that run (numpy only)
+    window, ended = _window_showing_a_finished_run(tmp_path, rec.output, run_window.history)
     # nothing is shown yet: it happens over the next event-loop turns
     assert window.steps.busy and window.is_running and window.model.result is None
     _wait(lambda: ended, 30, "the run to end")
@@ -517,10 +523,7 @@ def test_the_end_of_a_run_is_shown_in_short_steps(demo_run, tmp_path) -> None:
 
 def test_close_while_the_end_of_a_run_is_shown(demo_run, tmp_path) -> None:
     _, rec = demo_run
-    window = _demo_window(tmp_path)
-    ended: list[str] = []
-    window.run_ended.connect(ended.append)
-    _queue_a_finished_run(window, rec.output)
+    window, ended = _window_showing_a_finished_run(tmp_path, rec.output)
     window.steps._run_one()  # part of the sequence has run
     assert window.steps.busy
     plotters = [v.plotter for v in window.shape_views]
@@ -535,10 +538,7 @@ def test_close_while_the_end_of_a_run_is_shown(demo_run, tmp_path) -> None:
 
 def test_match_while_the_end_of_a_run_is_shown(demo_run, tmp_path) -> None:
     _, rec = demo_run
-    window = _demo_window(tmp_path)
-    ended: list[str] = []
-    window.run_ended.connect(ended.append)
-    _queue_a_finished_run(window, rec.output)
+    window, ended = _window_showing_a_finished_run(tmp_path, rec.output)
     assert window.steps.busy
     assert window.start_match()  # finishes showing the previous run first, then starts
     assert ended == ["finished"]

@@ -52,6 +52,15 @@ def part(full: Shape) -> Shape:
     return sub
 
 
+def _corner_region(full: Shape) -> tuple[Shape, np.ndarray]:
+    """A sub-mesh of ``full`` and the mask (n,) of its interior vertices on ``full``."""
+    mask = (full.vertices[:, 0] > 0.3) & (full.vertices[:, 1] > 0.1)
+    sub, kept = full.submesh(mask)
+    inside = np.zeros(full.n_vertices, dtype=bool)
+    inside[kept[sub.interior_vertices]] = True
+    return sub, inside
+
+
 def _fd_check(reg: PartRegularizer, z: np.ndarray, seed: int = 1, h: float = 1e-5) -> float:
     rng = np.random.default_rng(seed)
     _, g = reg.energy_and_grad(z)
@@ -92,10 +101,7 @@ def test_zero_potential_gives_laplacian_spectrum(full, part, mode):
 
 def test_high_wall_gives_dirichlet_spectrum_of_region(full):
     """V = huge outside the interior of a sub-mesh: μ -> Dirichlet eigenvalues of the sub-mesh."""
-    mask = (full.vertices[:, 0] > 0.3) & (full.vertices[:, 1] > 0.1)
-    sub, kept = full.submesh(mask)
-    inside = np.zeros(full.n_vertices, dtype=bool)
-    inside[kept[sub.interior_vertices]] = True
+    sub, inside = _corner_region(full)
     k = 6
     lam_d, _ = sub.dirichlet_eigenpairs(k)
     solver = ExactHamiltonianSolver(full, tol=1e-12)
@@ -278,10 +284,7 @@ def test_sharpness_removes_the_inside_offset_at_a_binary_start(full):
     """At z = ±1.5 the s = 1 potential leaves 0.05 τ inside the region and lifts every μ_j
     by about that much; s = 2 leaves 0.0025 τ and μ comes close to the region's Dirichlet
     spectrum (the high-wall limit)."""
-    mask = (full.vertices[:, 0] > 0.3) & (full.vertices[:, 1] > 0.1)
-    sub, kept = full.submesh(mask)
-    inside = np.zeros(full.n_vertices, dtype=bool)
-    inside[kept[sub.interior_vertices]] = True
+    sub, inside = _corner_region(full)
     k = 4
     lam_d, _ = sub.dirichlet_eigenpairs(k)
     z = np.where(inside, 1.5, -1.5)
