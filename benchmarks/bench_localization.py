@@ -5,7 +5,8 @@ Mean area-weighted IoU of {η_i > 0.5} against the ground-truth regions
 for the variants
 
 * ``full``        the default :class:`~spfc_core.config.SolverConfig`;
-* ``no-rpart``    γ1 = 0 (no Hamiltonian part regulariser);
+* ``no-rpart``    γ1 = 0 (no Hamiltonian part regulariser, hence no spectral proposal choice);
+* ``no-select``   R_part in the z-step, one proposal setting (``proposal_select = False``);
 * ``independent`` joint = False (no partition of unity, independent region proposals);
 * ``wks``         WKS descriptors instead of SHOT;
 * ``sharp2``      R_part with the sharpened potential ``V = (τ/2)(1 − tanh 2z)``
@@ -61,6 +62,8 @@ def variant_config(name: str) -> SolverConfig:
         return dataclasses.replace(cfg, gamma1=1.0)
     if name == "no-rpart":
         return dataclasses.replace(cfg, gamma1=0.0)
+    if name == "no-select":
+        return dataclasses.replace(cfg, proposal_select=False)
     if name == "independent":  # FSPM per part with its own localisation
         return dataclasses.replace(cfg, joint=False, gamma1=0.0)
     if name == "sharp2":

@@ -88,6 +88,17 @@ class SolverConfig:
         Neighbours per part vertex in the descriptor vote.
     proposal_heat_t : float
         Heat-filter time of the vote density, in units of the part's area.
+    proposal_select : bool
+        Multi-start initialisation (only with R_part, ``gamma1 > 0``): proposals for every
+        ``(knn, heat_t)`` in ``proposal_select_knn × proposal_select_heat_t``, and every part
+        keeps the one whose region's Dirichlet spectrum (first ``proposal_select_k``
+        eigenvalues) best matches its own, i.e. the smallest R_part of the binary region
+        computed exactly (:func:`spfc_core.proposals.select_regions`). ``gamma1 = 0`` drops it
+        with the rest of R_part. Measured on shrec16-multipart (16 problems, m = 3):
+        initial IoU 0.796 → 0.830, final IoU in BENCHMARKS.md.
+    proposal_select_knn : tuple of int
+    proposal_select_heat_t : tuple of float
+    proposal_select_k : int
     init_z : float
         |z| of the binary initial indicators (η = 0.95 / 0.05 for 1.5).
     q_maxiter_warm : int
@@ -128,6 +139,10 @@ class SolverConfig:
     seed: int = 0
     proposal_knn: int = 3
     proposal_heat_t: float = 0.01
+    proposal_select: bool = True
+    proposal_select_knn: tuple[int, ...] = (1, 3, 5)
+    proposal_select_heat_t: tuple[float, ...] = (0.01, 0.03, 0.1)
+    proposal_select_k: int = 8
     init_z: float = 1.5
     q_maxiter_warm: int = 30
     final_q_step: bool = True
@@ -154,6 +169,7 @@ class SolverConfig:
             ("max_outer", 0),
             ("z_maxiter", 1),
             ("proposal_knn", 1),
+            ("proposal_select_k", 1),
             ("q_maxiter_warm", 0),
             ("reloc_rings", 0),
             ("reloc_zoomout_step", 1),
@@ -175,6 +191,27 @@ class SolverConfig:
             raise bad("reloc_blend", "a number in [0, 1]")
         if self.init not in ("proposal", "transport", "ones"):
             raise bad("init", "'proposal', 'transport' or 'ones'")
+        if not isinstance(self.proposal_select, bool | np.bool_):
+            raise bad("proposal_select", "true or false")
+        self.proposal_select = bool(self.proposal_select)
+        knns = self.proposal_select_knn
+        if (
+            not isinstance(knns, list | tuple)
+            or not knns
+            or any(
+                isinstance(v, bool) or not isinstance(v, numbers.Integral) or v < 1 for v in knns
+            )
+        ):
+            raise bad("proposal_select_knn", "a non-empty list of integers >= 1")
+        self.proposal_select_knn = tuple(int(v) for v in knns)
+        times = self.proposal_select_heat_t
+        if (
+            not isinstance(times, list | tuple)
+            or not times
+            or any(not _is_real(v) or v <= 0 for v in times)
+        ):
+            raise bad("proposal_select_heat_t", "a non-empty list of finite numbers > 0")
+        self.proposal_select_heat_t = tuple(float(v) for v in times)
 
 
 def _is_real(value: Any) -> bool:

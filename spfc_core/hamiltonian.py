@@ -771,3 +771,43 @@ def localize_by_spectrum(
     if return_info:
         return LocalizationResult(z, e, n_evals, seconds, energies)
     return z
+
+
+def region_spectral_mismatch(full: Shape, region: NDArray, part_evals: NDArray) -> float:
+    """R_part of a *binary* region in the limit τ → ∞, computed exactly.
+
+    With η = 1 on ``region`` and 0 elsewhere, the Hamiltonian ``L + τ(1 − η)`` tends, as τ grows,
+    to the Dirichlet Laplacian of the region, so its eigenvalues are the Dirichlet eigenvalues
+    ``μ_j`` of the sub-mesh of ``region``. Returns ``Σ_j ω_j (μ_j − λ_j)²`` with ``ω = 1/λ²``
+    (the weights of R_part), which is scale-invariant. Used to choose among region proposals,
+    where the reduced basis is least accurate (small or far-from-smooth regions).
+
+    Parameters
+    ----------
+    full : Shape
+    region : (n,) bool ndarray
+    part_evals : (k,) ndarray
+        The part's first ``k`` Dirichlet eigenvalues (all > 0).
+
+    Returns
+    -------
+    float
+        ``inf`` when the region is too small to carry ``k`` interior eigenfunctions.
+    """
+    region = np.asarray(region, dtype=bool)
+    if region.shape != (full.n_vertices,):
+        raise InputError("region", f"expected shape ({full.n_vertices},), got {region.shape}")
+    lam = np.asarray(part_evals, dtype=np.float64)
+    if lam.ndim != 1 or lam.size == 0 or np.any(~np.isfinite(lam)) or np.any(lam <= 0):
+        raise InputError("part_evals", f"expected (k,) positive eigenvalues, got {lam[:5]}")
+    k = lam.size
+    if region.sum() < 2 * k + 3:
+        return float("inf")
+    sub, _ = full.submesh(region)
+    if len(sub.interior_vertices) < 2 * k + 3 or len(sub.boundary_vertices) == 0:
+        return float("inf")
+    try:
+        mu = sub.dirichlet_eigenpairs(k)[0]
+    except (InputError, RuntimeError, ValueError, sla.ArpackError):
+        return float("inf")
+    return float(np.sum(((mu - lam) / lam) ** 2))

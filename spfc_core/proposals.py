@@ -29,6 +29,8 @@ neighbour makes a noisy vote map; 0.72 with ``knn = 10``); see the solver notes.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -65,13 +67,42 @@ def vote_density(
     heat_t : float
         ``c_t``: diffusion time ``t = c_t · area(part)``.
     """
+    nn, d2 = descriptor_neighbours(g, f, knn)
+    return density_from_neighbours(full, part, nn, d2, evals_full, evecs_full, knn, heat_t)
+
+
+def descriptor_neighbours(g: NDArray, f: NDArray, knn: int) -> tuple[NDArray, NDArray]:
+    """The ``knn`` nearest full-shape descriptors of every part descriptor (exact search).
+
+    Returns
+    -------
+    nn : (n_X, knn) int64 ndarray
+    d2 : (n_X, knn) ndarray
+        Squared distances, nearest first.
+    """
     g = np.asarray(g)
     f = np.asarray(f)
     if g.ndim != 2 or f.ndim != 2 or g.shape[1] != f.shape[1]:
         raise InputError("descriptors", f"shapes {g.shape} and {f.shape} do not match")
     k_eff = int(min(knn, g.shape[0]))
     nn, d2 = nearest_neighbors(f, g, k=k_eff, return_distances=True)
-    nn, d2 = nn.reshape(len(f), k_eff), np.maximum(d2.reshape(len(f), k_eff), 0.0)
+    return nn.reshape(len(f), k_eff), np.maximum(d2.reshape(len(f), k_eff), 0.0)
+
+
+def density_from_neighbours(
+    full: Shape,
+    part: Shape,
+    nn: NDArray,
+    d2: NDArray,
+    evals_full: NDArray,
+    evecs_full: NDArray,
+    knn: int,
+    heat_t: float,
+) -> FloatArray:
+    """:func:`vote_density` from precomputed neighbours (the first ``knn`` columns are used,
+    so one search serves several ``knn``)."""
+    k_eff = int(min(knn, nn.shape[1]))
+    nn, d2 = nn[:, :k_eff], d2[:, :k_eff]
     scale = float(np.mean(d2[:, -1])) + 1e-12  # robust to exact (zero-distance) matches
     w = np.exp(-d2 / scale)
     w /= w.sum(axis=1, keepdims=True)
@@ -214,6 +245,80 @@ def propose_regions(
     ), scores
 
 
+def select_regions(
+    full: Shape,
+    parts: list[Shape],
+    g: NDArray,
+    fs: list[NDArray],
+    evals_full: NDArray,
+    evecs_full: NDArray,
+    part_spectra: list[NDArray | None],
+    knns: Sequence[int],
+    heat_ts: Sequence[float],
+    default: tuple[int, float],
+    min_density: float = 0.05,
+    joint: bool = True,
+) -> tuple[NDArray[np.bool_], FloatArray, list[tuple[int, float]]]:
+    """Multi-start proposals: every part keeps the vote setting whose region's spectrum best
+    matches its own.
+
+    For every setting ``(knn, heat_t)`` in ``knns × heat_ts`` the regions of all parts are
+    proposed as in :func:`propose_regions` (one neighbour search serves all ``knn``). Each part
+    ``i`` then keeps the setting whose region minimises
+    :func:`~spfc_core.hamiltonian.region_spectral_mismatch` against ``part_spectra[i]`` (R_part of
+    the binary region, exact), and the final regions are assigned jointly from the kept
+    densities. A part whose spectrum is ``None`` (no boundary) keeps ``default``.
+
+    Parameters
+    ----------
+    part_spectra : list of (k,) ndarray or None
+        Dirichlet eigenvalues of every part.
+    knns, heat_ts : sequence
+        The settings tried; ``default`` is always among them.
+
+    Returns
+    -------
+    masks : (m, n) bool ndarray
+    scores : (m, n) ndarray
+        The kept densities.
+    choice : list of (knn, heat_t)
+        The setting kept for every part.
+    """
+    from .hamiltonian import region_spectral_mismatch
+
+    settings = [tuple(default)] + [
+        (int(k), float(t)) for k in knns for t in heat_ts if (int(k), float(t)) != tuple(default)
+    ]
+    max_k = max(k for k, _ in settings)
+    neighbours = [descriptor_neighbours(g, f, max_k) for f in fs]
+    areas = np.array([p.area for p in parts])
+    m = len(parts)
+    best = [np.inf] * m
+    choice = [settings[0]] * m
+    kept = np.zeros((m, full.n_vertices))
+    cache: dict[bytes, float] = {}
+    for n_set, (knn, heat_t) in enumerate(settings):
+        scores = np.array(
+            [
+                density_from_neighbours(full, p, nn, d2, evals_full, evecs_full, knn, heat_t)
+                for p, (nn, d2) in zip(parts, neighbours, strict=True)
+            ]
+        )
+        if n_set == 0:
+            kept[:] = scores
+        masks = regions_from_scores(scores, areas, full.mass, min_density, joint)
+        for i in range(m):
+            if part_spectra[i] is None:
+                continue
+            key = np.packbits(masks[i]).tobytes() + bytes([i])
+            if key not in cache:
+                cache[key] = region_spectral_mismatch(full, masks[i], part_spectra[i])
+            if cache[key] < best[i]:
+                best[i], choice[i] = cache[key], (knn, heat_t)
+                kept[i] = scores[i]
+    return regions_from_scores(kept, areas, full.mass, min_density, joint), kept, choice
+
+
 def regions_from_scores(
     scores: NDArray,
     part_areas: NDArray,
@@ -236,5 +341,8 @@ __all__ = [
     "independent_masks",
     "labels_to_masks",
     "propose_regions",
+    "select_regions",
+    "descriptor_neighbours",
+    "density_from_neighbours",
     "regions_from_scores",
 ]

@@ -7,7 +7,11 @@ Indicators live on the full shape: η(z_i) = ½(tanh z_i + 1), row 0 = null segm
 Schedule (defaults, :class:`~spfc_core.config.SolverConfig`)
 -------------------------------------------------------------
 1. Initial indicators without ground truth: descriptor-vote region proposals
-   (:mod:`spfc_core.proposals`; ``init="proposal"``), binary ±``init_z``.
+   (:mod:`spfc_core.proposals`; ``init="proposal"``), binary ±``init_z``. With R_part
+   (``gamma1 > 0``, ``proposal_select``) this is a multi-start: proposals for 3 × 3 vote
+   settings (neighbours × heat time), and every part keeps the region whose exact Dirichlet
+   spectrum best matches its own — R_part of the binary region in the limit τ → ∞, where the
+   reduced basis is least accurate (:func:`~spfc_core.proposals.select_regions`).
 2. First Q-step (MADMM, full budget) on the proposal.
 3. ``max_outer`` times: re-localise (the image of each part's current map — nearest
    neighbour in the Q basis, restricted to its region grown by 3 rings, upsampled by a light
@@ -33,7 +37,10 @@ R_part and 0.856 without (R_part on all k_h = 20 eigenvalues: 0.820 in the harne
 From the binary re-localised start the z-step changes no label in 15 of the 16 problems
 (recorded as ``z_label_changes``; a low-frequency update of z changed none), so the labels come
 from the re-localisation. Soft starts (``reloc_z``) let it change labels, at about the same IoU
-(BENCHMARKS.md, "Why R_part is neutral here").
+(BENCHMARKS.md, "Why R_part is neutral here"). R_part acts where it can: on the 16 problems the
+spectral choice among proposals raised the initial IoU from 0.796 to 0.830 (victoria shape_2
+0.674 → 0.901, dog shape_2 0.609 → 0.762, michael shape_2 0.459 → 0.603; losses on cat and
+david shape_2, where a smoother region matched the spectrum better); final IoU in BENCHMARKS.md.
 """
 
 from __future__ import annotations
@@ -96,6 +103,10 @@ class SolverState:
         iteration; with ``energy_history[i]["z_label_changes"]`` (labels {η_i > ½} the z-step
         changed) they show what the z-step itself did.
     etas : (m + 1, n) ndarray
+    proposal_scores : (m, n) ndarray or None
+        Vote densities of the initial proposals.
+    proposal_choice : list of (knn, heat_t)
+        The proposal setting every part kept (``SolverConfig.proposal_select``; empty when off).
     energy_history : list of dict
     timings : dict
     """
@@ -118,6 +129,7 @@ class SolverState:
     Z_init: NDArray | None = None
     z_starts: list[NDArray] = field(default_factory=list)
     proposal_scores: NDArray | None = None
+    proposal_choice: list[tuple[int, float]] = field(default_factory=list)
 
 
 def eta_of(z: NDArray) -> NDArray:
@@ -230,19 +242,40 @@ def _masks_to_soft_Z(masks: NDArray, z0: float) -> NDArray:
 
 def proposal_Z(state: SolverState, G: NDArray, F: list[NDArray], cfg: SolverConfig) -> NDArray:
     """Initial Z from descriptor-vote region proposals (:mod:`spfc_core.proposals`)."""
-    from .proposals import propose_regions
+    from .proposals import propose_regions, select_regions
 
-    masks, scores = propose_regions(
-        state.full,
-        state.parts,
-        G,
-        F,
-        state.evals_full,
-        state.evecs_full,
-        knn=cfg.proposal_knn,
-        heat_t=cfg.proposal_heat_t,
-        joint=cfg.joint,
-    )
+    if cfg.proposal_select and cfg.gamma1 > 0:
+        spectra = [
+            p.dirichlet_eigenpairs(cfg.proposal_select_k)[0] if len(p.boundary_vertices) else None
+            for p in state.parts
+        ]
+        masks, scores, choice = select_regions(
+            state.full,
+            state.parts,
+            G,
+            F,
+            state.evals_full,
+            state.evecs_full,
+            spectra,
+            cfg.proposal_select_knn,
+            cfg.proposal_select_heat_t,
+            default=(cfg.proposal_knn, cfg.proposal_heat_t),
+            joint=cfg.joint,
+        )
+        state.proposal_choice = choice
+        log.debug("proposal settings kept (knn, heat_t) per part: %s", choice)
+    else:
+        masks, scores = propose_regions(
+            state.full,
+            state.parts,
+            G,
+            F,
+            state.evals_full,
+            state.evecs_full,
+            knn=cfg.proposal_knn,
+            heat_t=cfg.proposal_heat_t,
+            joint=cfg.joint,
+        )
     state.proposal_scores = scores
     return _masks_to_Z(masks, cfg.init_z)
 

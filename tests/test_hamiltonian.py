@@ -16,6 +16,7 @@ from spfc_core.hamiltonian import (
     ReducedHamiltonianBasis,
     bump_starts,
     localize_by_spectrum,
+    region_spectral_mismatch,
 )
 
 
@@ -315,3 +316,34 @@ def test_calibration_matches_the_exact_energy_at_the_calibration_point(full, par
     assert _fd_check(red, z) < 1e-4
     off = PartRegularizerSet(full, [part], HamiltonianConfig(k_h=k, basis_size=20))
     assert off.calibrate(z[None]) is None
+
+
+def test_region_spectral_mismatch_is_zero_at_the_part_and_grows_away(full, part) -> None:
+    lam = part.dirichlet_eigenpairs(6)[0]
+    at_part = full.vertices[:, 0] < 0.55  # the vertex set part was cut from
+    assert region_spectral_mismatch(full, at_part, lam) == pytest.approx(0.0, abs=1e-10)
+    grown = region_spectral_mismatch(full, full.grow(at_part, 3), lam)
+    shrunk = region_spectral_mismatch(full, full.vertices[:, 0] < 0.4, lam)
+    assert grown > 0.01 and shrunk > 0.01
+    # scale-invariant: the same value in other units
+    big = full.scaled(7.0)
+    assert region_spectral_mismatch(big, at_part, lam / 49.0) == pytest.approx(0.0, abs=1e-10)
+    assert region_spectral_mismatch(big, full.grow(at_part, 3), lam / 49.0) == pytest.approx(
+        grown, rel=1e-6
+    )
+
+
+def test_region_spectral_mismatch_of_tiny_regions_is_infinite(full, part) -> None:
+    lam = part.dirichlet_eigenpairs(6)[0]
+    tiny = np.zeros(full.n_vertices, dtype=bool)
+    tiny[:4] = True
+    assert region_spectral_mismatch(full, tiny, lam) == np.inf
+    assert region_spectral_mismatch(full, np.zeros(full.n_vertices, dtype=bool), lam) == np.inf
+
+
+def test_region_spectral_mismatch_input_errors(full, part) -> None:
+    lam = part.dirichlet_eigenpairs(6)[0]
+    with pytest.raises(InputError, match=r"expected shape \(570,\), got \(3,\)"):
+        region_spectral_mismatch(full, np.ones(3, dtype=bool), lam)
+    with pytest.raises(InputError, match="positive eigenvalues"):
+        region_spectral_mismatch(full, np.ones(full.n_vertices, dtype=bool), np.r_[0.0, lam])

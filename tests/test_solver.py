@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 import spfc_core.solver as solver_mod
-from spfc_core.config import SolverConfig
+from spfc_core.config import MatchConfig, SolverConfig
 from spfc_core.datasets import GroundTruth, make_multipart
 from spfc_core.demo import load_demo
 from spfc_core.errors import Cancelled, InputError
@@ -69,6 +69,7 @@ def test_demo_localisation(demo) -> None:
     iou = _mean_iou(demo, state)
     # measured: 0.942 (ZoomOut-upsampled re-localisation; 0.785 without); shuffled 0.155
     assert iou > 0.8, iou
+    assert state.proposal_choice == []  # γ1 = 0: no spectral choice among proposals
     assert state.etas.shape == (4, demo.full.n_vertices)
     assert len(state.Q) == len(state.r) == len(state.C) == len(state.p2p) == 3
     for i, p in enumerate(state.parts):
@@ -128,6 +129,8 @@ def test_callback_and_shapes(generated) -> None:
     demo = generated
     # one z-step start and one record of changed labels per outer iteration
     assert len(state.z_starts) == len(state.energy_history) >= 1
+    grid = {(k, t) for k in cfg.proposal_select_knn for t in cfg.proposal_select_heat_t}
+    assert len(state.proposal_choice) == 3 and set(state.proposal_choice) <= grid  # R_part on
     assert all(e.shape == state.etas.shape and e.dtype == np.float32 for e in state.z_starts)
     for start, rec in zip(state.z_starts, state.energy_history, strict=True):
         assert 0 <= rec["z_label_changes"] <= start[1:].size
@@ -214,11 +217,23 @@ def test_reloc_z_sets_the_z_step_start(generated) -> None:
         ("init_z", 0.0, "SolverConfig.init_z: must be a finite number > 0"),
         ("reloc_blend", 2.0, "SolverConfig.reloc_blend: must be a number in [0, 1]"),
         ("init", "random", "SolverConfig.init: must be 'proposal', 'transport' or 'ones'"),
+        ("proposal_select", "yes", "SolverConfig.proposal_select: must be true or false"),
+        ("proposal_select_knn", [], "SolverConfig.proposal_select_knn: must be a non-empty list"),
+        ("proposal_select_knn", [3, 0], "SolverConfig.proposal_select_knn: must be a non-empty"),
+        ("proposal_select_heat_t", [0.1, -1], "SolverConfig.proposal_select_heat_t: must be a"),
+        ("proposal_select_k", 0, "SolverConfig.proposal_select_k: must be an integer >= 1"),
     ],
 )
 def test_solver_config_rejects_bad_values(field, value, message) -> None:
     with pytest.raises(InputError, match=re.escape(message)):
         SolverConfig(**{field: value})
+
+
+def test_solver_config_reads_the_proposal_grid_from_a_table() -> None:
+    cfg = MatchConfig.from_dict(
+        {"solver": {"proposal_select_knn": [1, 2], "proposal_select_heat_t": [0.02]}}
+    ).solver
+    assert cfg.proposal_select_knn == (1, 2) and cfg.proposal_select_heat_t == (0.02,)
 
 
 def test_solver_config_accepts_numpy_scalars() -> None:
