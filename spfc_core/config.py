@@ -57,16 +57,18 @@ class SolverConfig:
         Number of Laplacian eigenpairs of every shape.
     gamma1 : float
         Weight of the Hamiltonian part regulariser R_part (0 disables it: "no R_part").
-        Default 1 (the paper's full objective). On shrec16-multipart (m = 3, cuts, 16
-        problems) the band-limited R_part (:attr:`HamiltonianConfig.resolve_band`) is neutral:
-        mean IoU 0.854 against 0.856 with γ1 = 0 (holes 0.705 / 0.708), at about 1.7x the
-        solver time (16 s against 10 s CPU per 3-part 10k problem). Aligning all k_h = 20
-        eigenvalues in the K = 200 basis had lowered the IoU (0.827 → 0.793), because small
-        parts' eigenvalues lie outside what the basis resolves (BENCHMARKS.md). Set 0 for
-        speed. Why neutral: from the binary re-localised start the z-step changes no label
-        (0 in 15 of 16 problems, ``energy_history[i]["z_label_changes"]``), and at |z| = 1.5
-        the paper's potential is dominated by its inside offset
-        (:attr:`HamiltonianConfig.sharpness`).
+        Default 1 (the paper's full objective). R_part acts twice: it chooses among region
+        proposals by the exact spectrum of each proposed region (``proposal_select``), and it
+        is the band-limited term of the z-step (:attr:`HamiltonianConfig.resolve_band`). On
+        shrec16-multipart (m = 3, cuts, 16 problems) mean IoU 0.861 with it against 0.856 with
+        γ1 = 0 (better on 9 problems, worse on 2; holes 0.715 / 0.708, not consistent), at
+        about 1.8x the solver time (15.7 s against 8.8 s per 3-part 10k problem). The z-step
+        term alone is neutral (0.854): from the binary re-localised start the z-step changes
+        no label (0 in 15 of 16 problems, ``energy_history[i]["z_label_changes"]``), and at
+        |z| = 1.5 the paper's potential is dominated by its inside offset
+        (:attr:`HamiltonianConfig.sharpness`). Aligning all k_h = 20 eigenvalues in the
+        K = 200 basis had lowered the IoU (0.827 → 0.793), because small parts' eigenvalues
+        lie outside what the basis resolves (BENCHMARKS.md). Set 0 for speed.
     joint : bool
         Solve all parts jointly (partition of unity couples them). False = every part on its own
         (FSPM per part with its own localisation, the paper's baseline).

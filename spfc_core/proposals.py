@@ -29,7 +29,7 @@ neighbour makes a noisy vote map; 0.72 with ``knn = 10``); see the solver notes.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -258,6 +258,7 @@ def select_regions(
     default: tuple[int, float],
     min_density: float = 0.05,
     joint: bool = True,
+    check: Callable[[], None] | None = None,
 ) -> tuple[NDArray[np.bool_], FloatArray, list[tuple[int, float]]]:
     """Multi-start proposals: every part keeps the vote setting whose region's spectrum best
     matches its own.
@@ -275,6 +276,8 @@ def select_regions(
         Dirichlet eigenvalues of every part.
     knns, heat_ts : sequence
         The settings tried; ``default`` is always among them.
+    check : callable, optional
+        Called between neighbour searches and eigen-solves; raise from it to cancel.
 
     Returns
     -------
@@ -289,8 +292,12 @@ def select_regions(
     settings = [tuple(default)] + [
         (int(k), float(t)) for k in knns for t in heat_ts if (int(k), float(t)) != tuple(default)
     ]
+    check = check or (lambda: None)
     max_k = max(k for k, _ in settings)
-    neighbours = [descriptor_neighbours(g, f, max_k) for f in fs]
+    neighbours = []
+    for f in fs:
+        check()
+        neighbours.append(descriptor_neighbours(g, f, max_k))
     areas = np.array([p.area for p in parts])
     m = len(parts)
     best = [np.inf] * m
@@ -312,6 +319,7 @@ def select_regions(
                 continue
             key = np.packbits(masks[i]).tobytes() + bytes([i])
             if key not in cache:
+                check()
                 cache[key] = region_spectral_mismatch(full, masks[i], part_spectra[i])
             if cache[key] < best[i]:
                 best[i], choice[i] = cache[key], (knn, heat_t)

@@ -37,16 +37,18 @@ R_part and 0.856 without (R_part on all k_h = 20 eigenvalues: 0.820 in the harne
 From the binary re-localised start the z-step changes no label in 15 of the 16 problems
 (recorded as ``z_label_changes``; a low-frequency update of z changed none), so the labels come
 from the re-localisation. Soft starts (``reloc_z``) let it change labels, at about the same IoU
-(BENCHMARKS.md, "Why R_part is neutral here"). R_part acts where it can: on the 16 problems the
-spectral choice among proposals raised the initial IoU from 0.796 to 0.830 (victoria shape_2
-0.674 → 0.901, dog shape_2 0.609 → 0.762, michael shape_2 0.459 → 0.603; losses on cat and
-david shape_2, where a smoother region matched the spectrum better); final IoU in BENCHMARKS.md.
+(BENCHMARKS.md, "Why R_part is neutral in the z-step"). R_part acts where it can: on the 16
+problems the spectral choice among proposals raised the initial IoU from 0.796 to 0.830
+(victoria shape_2 0.674 → 0.901, dog shape_2 0.609 → 0.762, michael shape_2 0.459 → 0.603;
+losses on cat and david shape_2, where a smoother region matched the spectrum better) and the
+final IoU from 0.856 (γ1 = 0) to 0.861.
 """
 
 from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -240,15 +242,31 @@ def _masks_to_soft_Z(masks: NDArray, z0: float) -> NDArray:
     return np.where(onehot, z0, float(z_of(np.array([others]))[0])).astype(np.float64)
 
 
-def proposal_Z(state: SolverState, G: NDArray, F: list[NDArray], cfg: SolverConfig) -> NDArray:
-    """Initial Z from descriptor-vote region proposals (:mod:`spfc_core.proposals`)."""
+def _dirichlet_spectrum(part: Shape, k: int) -> NDArray | None:
+    """The part's first ``k`` Dirichlet eigenvalues, or None where they are not defined (no
+    boundary, too few interior vertices)."""
+    if len(part.boundary_vertices) == 0:
+        return None
+    try:
+        lam = part.dirichlet_eigenpairs(k)[0]
+    except InputError:
+        return None
+    return lam if np.all(np.isfinite(lam)) and np.all(lam > 0) else None
+
+
+def proposal_Z(
+    state: SolverState,
+    G: NDArray,
+    F: list[NDArray],
+    cfg: SolverConfig,
+    check: Callable[[], None] | None = None,
+) -> NDArray:
+    """Initial Z from descriptor-vote region proposals (:mod:`spfc_core.proposals`);
+    ``check`` is called between steps of the multi-start (raises to cancel)."""
     from .proposals import propose_regions, select_regions
 
     if cfg.proposal_select and cfg.gamma1 > 0:
-        spectra = [
-            p.dirichlet_eigenpairs(cfg.proposal_select_k)[0] if len(p.boundary_vertices) else None
-            for p in state.parts
-        ]
+        spectra = [_dirichlet_spectrum(p, cfg.proposal_select_k) for p in state.parts]
         masks, scores, choice = select_regions(
             state.full,
             state.parts,
@@ -261,6 +279,7 @@ def proposal_Z(state: SolverState, G: NDArray, F: list[NDArray], cfg: SolverConf
             cfg.proposal_select_heat_t,
             default=(cfg.proposal_knn, cfg.proposal_heat_t),
             joint=cfg.joint,
+            check=check,
         )
         state.proposal_choice = choice
         log.debug("proposal settings kept (knn, heat_t) per part: %s", choice)
@@ -533,7 +552,7 @@ def solve(
     t1 = time.perf_counter()
     if cfg.init == "proposal":
         reporter.emit("setup", message="region proposals")
-        state.Z = proposal_Z(state, G, F, cfg)
+        state.Z = proposal_Z(state, G, F, cfg, check=reporter.check)
         state.etas = eta_of(state.Z)
         state.timings["proposal"] = time.perf_counter() - t1
         q_energy = _q_step(state, A, G, cfg, reporter, outer=0)

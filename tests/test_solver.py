@@ -169,6 +169,25 @@ def test_cancel_stops_quickly(generated) -> None:
     assert lag < 0.5, lag  # Reporter.emit re-checks the flag right after the callback
 
 
+def test_cancel_during_the_proposal_choice(generated, monkeypatch) -> None:
+    import spfc_core.hamiltonian as hamiltonian
+
+    ev = threading.Event()
+    calls = []
+    orig = hamiltonian.region_spectral_mismatch
+
+    def cancel_at_first_solve(*args, **kwargs):
+        calls.append(1)
+        ev.set()
+        return orig(*args, **kwargs)
+
+    monkeypatch.setattr(hamiltonian, "region_spectral_mismatch", cancel_at_first_solve)
+    cfg = dataclasses.replace(_cheap_config(), gamma1=1.0)
+    with pytest.raises(Cancelled):
+        solve(generated.full, generated.parts, cfg, Reporter(None, ev))
+    assert len(calls) == 1  # checked before the next eigen-solve
+
+
 def test_initial_indicators_use_no_ground_truth(generated) -> None:
     cfg = dataclasses.replace(_cheap_config(), max_outer=0)
     state = solve(generated.full, generated.parts, cfg)
