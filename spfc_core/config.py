@@ -96,11 +96,17 @@ class SolverConfig:
         keeps the one whose region's Dirichlet spectrum (first ``proposal_select_k``
         eigenvalues) best matches its own, i.e. the smallest R_part of the binary region
         computed exactly (:func:`spfc_core.proposals.select_regions`). ``gamma1 = 0`` drops it
-        with the rest of R_part. Measured on shrec16-multipart (16 problems, m = 3):
-        initial IoU 0.796 → 0.830, final IoU in BENCHMARKS.md.
+        with the rest of R_part. Measured on shrec16-multipart (16 problems, m = 3): initial
+        IoU 0.796 → 0.830, final IoU 0.854 → 0.861, end-to-end error 3.60 → 3.04 ×100.
     proposal_select_knn : tuple of int
     proposal_select_heat_t : tuple of float
     proposal_select_k : int
+    proposal_select_min_parts : int
+        The choice runs only for problems with at least this many parts (default 2). On the 16
+        pairwise SHREC'16 cuts (m = 1) it made the end-to-end error worse, 1.39 → 2.10 ×100
+        (michael shape_2 8.4 → 18.3, cat shape_1 2.1 → 4.0). A piece covering half the shape
+        gives candidate regions that differ little, and the spectrum then picks the smoother
+        one, from which the later steps do worse (BENCHMARKS.md).
     init_z : float
         |z| of the binary initial indicators (η = 0.95 / 0.05 for 1.5).
     q_maxiter_warm : int
@@ -145,6 +151,7 @@ class SolverConfig:
     proposal_select_knn: tuple[int, ...] = (1, 3, 5)
     proposal_select_heat_t: tuple[float, ...] = (0.01, 0.03, 0.1)
     proposal_select_k: int = 8
+    proposal_select_min_parts: int = 2
     init_z: float = 1.5
     q_maxiter_warm: int = 30
     final_q_step: bool = True
@@ -172,6 +179,7 @@ class SolverConfig:
             ("z_maxiter", 1),
             ("proposal_knn", 1),
             ("proposal_select_k", 1),
+            ("proposal_select_min_parts", 1),
             ("q_maxiter_warm", 0),
             ("reloc_rings", 0),
             ("reloc_zoomout_step", 1),

@@ -8,10 +8,11 @@ Schedule (defaults, :class:`~spfc_core.config.SolverConfig`)
 -------------------------------------------------------------
 1. Initial indicators without ground truth: descriptor-vote region proposals
    (:mod:`spfc_core.proposals`; ``init="proposal"``), binary ±``init_z``. With R_part
-   (``gamma1 > 0``, ``proposal_select``) this is a multi-start: proposals for 3 × 3 vote
-   settings (neighbours × heat time), and every part keeps the region whose exact Dirichlet
-   spectrum best matches its own — R_part of the binary region in the limit τ → ∞, where the
-   reduced basis is least accurate (:func:`~spfc_core.proposals.select_regions`).
+   (``gamma1 > 0``, ``proposal_select``) and at least 2 parts this is a multi-start:
+   proposals for 3 × 3 vote settings (neighbours × heat time), and every part keeps the
+   region whose exact Dirichlet spectrum best matches its own — R_part of the binary region in
+   the limit τ → ∞, where the reduced basis is least accurate
+   (:func:`~spfc_core.proposals.select_regions`).
 2. First Q-step (MADMM, full budget) on the proposal.
 3. ``max_outer`` times: re-localise (the image of each part's current map — nearest
    neighbour in the Q basis, restricted to its region grown by 3 rings, upsampled by a light
@@ -265,7 +266,7 @@ def proposal_Z(
     ``check`` is called between steps of the multi-start (raises to cancel)."""
     from .proposals import propose_regions, select_regions
 
-    if cfg.proposal_select and cfg.gamma1 > 0:
+    if cfg.proposal_select and cfg.gamma1 > 0 and len(state.parts) >= cfg.proposal_select_min_parts:
         spectra = [_dirichlet_spectrum(p, cfg.proposal_select_k) for p in state.parts]
         masks, scores, choice = select_regions(
             state.full,

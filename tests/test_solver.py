@@ -188,6 +188,15 @@ def test_cancel_during_the_proposal_choice(generated, monkeypatch) -> None:
     assert len(calls) == 1  # checked before the next eigen-solve
 
 
+def test_single_part_problems_keep_one_proposal_setting(generated) -> None:
+    cfg = dataclasses.replace(fast_test_config().solver, max_outer=0)
+    state = solve(generated.full, generated.parts[:1], cfg)
+    assert state.proposal_choice == []  # proposal_select_min_parts = 2
+    cfg = dataclasses.replace(cfg, proposal_select_min_parts=1)
+    state = solve(generated.full, generated.parts[:1], cfg)
+    assert len(state.proposal_choice) == 1
+
+
 def test_initial_indicators_use_no_ground_truth(generated) -> None:
     cfg = dataclasses.replace(_cheap_config(), max_outer=0)
     state = solve(generated.full, generated.parts, cfg)
