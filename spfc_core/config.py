@@ -97,7 +97,10 @@ class SolverConfig:
         eigenvalues) best matches its own, i.e. the smallest R_part of the binary region
         computed exactly (:func:`spfc_core.proposals.select_regions`). ``gamma1 = 0`` drops it
         with the rest of R_part. Measured on shrec16-multipart (16 problems, m = 3): initial
-        IoU 0.796 → 0.830, final IoU 0.854 → 0.861, end-to-end error 3.60 → 3.04 ×100.
+        IoU 0.796 → 0.830, final IoU 0.854 → 0.861, end-to-end error 3.60 → 3.04 ×100. On
+        FAUST_r multi-part (complete, near-isometric pieces) it is worse end to end, 4.53 →
+        5.87 ×100 and IoU 0.882 → 0.877, because two subjects end in flipped maps: set it
+        False for such data.
     proposal_select_knn : tuple of int
     proposal_select_heat_t : tuple of float
     proposal_select_k : int
@@ -224,6 +227,14 @@ class SolverConfig:
         self.proposal_select_heat_t = tuple(float(v) for v in times)
 
 
+def _plain(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    return value
+
+
 def _is_real(value: Any) -> bool:
     """A finite real number (Python or numpy), not a bool or a string."""
     if isinstance(value, bool | str | bytes) or not isinstance(value, numbers.Real | np.number):
@@ -274,7 +285,8 @@ class MatchConfig:
     blas_threads: int | None = 1
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        """Plain JSON/TOML-compatible values (tuples become lists), as :meth:`from_dict` reads."""
+        return _plain(dataclasses.asdict(self))
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], source: str = "<config>") -> MatchConfig:

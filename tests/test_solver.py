@@ -262,6 +262,9 @@ def test_solver_config_reads_the_proposal_grid_from_a_table() -> None:
         {"solver": {"proposal_select_knn": [1, 2], "proposal_select_heat_t": [0.02]}}
     ).solver
     assert cfg.proposal_select_knn == (1, 2) and cfg.proposal_select_heat_t == (0.02,)
+    plain = MatchConfig().to_dict()  # what report.json and `spfc config` write
+    assert plain["solver"]["proposal_select_knn"] == [1, 3, 5]
+    assert MatchConfig.from_dict(plain) == MatchConfig()
 
 
 def test_solver_config_accepts_numpy_scalars() -> None:
