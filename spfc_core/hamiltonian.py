@@ -792,7 +792,8 @@ def region_spectral_mismatch(full: Shape, region: NDArray, part_evals: NDArray) 
     Returns
     -------
     float
-        ``inf`` when the region is too small to carry ``k`` interior eigenfunctions.
+        ``inf`` when the region is too small to carry ``k`` interior eigenfunctions, or has no
+        boundary (all of a closed shape), where the Dirichlet spectrum is not defined.
     """
     region = np.asarray(region, dtype=bool)
     if region.shape != (full.n_vertices,):

@@ -56,6 +56,7 @@ def test_selection_keeps_the_best_matching_spectrum(problem) -> None:
     )
     assert masks.shape == scores.shape == (2, full.n_vertices)
     assert not np.any(masks[0] & masks[1])  # joint assignment: disjoint regions
+    assert choice != [(3, 0.01)] * 2  # on this problem the choice leaves the default
     mismatch = {}
     for knn in KNNS:
         for t in TIMES:
