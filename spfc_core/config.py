@@ -62,7 +62,7 @@ class SolverConfig:
         is the band-limited term of the z-step (:attr:`HamiltonianConfig.resolve_band`). On
         shrec16-multipart (m = 3, cuts, 16 problems) mean IoU 0.861 with it against 0.856 with
         γ1 = 0 (better on 9 problems, worse on 2; holes 0.715 / 0.708, not consistent), at
-        about 1.8x the solver time (15.7 s against 8.8 s per 3-part 10k problem). The z-step
+        about 1.8x the time (15.8 s against 9.0 s per 3-part 10k problem end to end). The z-step
         term alone is neutral (0.854): from the binary re-localised start the z-step changes
         no label (0 in 15 of 16 problems, ``energy_history[i]["z_label_changes"]``), and at
         |z| = 1.5 the paper's potential is dominated by its inside offset
