@@ -94,7 +94,7 @@ def main() -> None:
     args = ap.parse_args()
     warnings.filterwarnings("ignore")
     solver_cfg = SolverConfig()
-    root = resolve_root("shrec16-multipart", args.data)
+    root = resolve_root("shrec16-multipart", args.data, "--data")
     pieces = []
     for pb in shrec16_multipart(
         root, "cuts", classes=args.classes.split(","), per_class=args.per_class, m=3, seed=0

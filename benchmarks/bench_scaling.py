@@ -483,7 +483,7 @@ def main(argv: list[str] | None = None) -> int:
     for s in sizes:
         if s != "native" and not s.isdigit():
             ap.error(f"--sizes: {s!r} is neither a vertex count nor 'native'")
-    ds = Shrec16Partial(resolve_root("shrec16-multipart", args.data))
+    ds = Shrec16Partial(resolve_root("shrec16-multipart", args.data, "--data"))
     cfg = MatchConfig()
     try:
         import numba

@@ -36,7 +36,7 @@ def main() -> None:
     ap.add_argument("--data", default=None, help="data folder (default: $SPFC_DATA)")
     args = ap.parse_args()
     warnings.filterwarnings("ignore")
-    root = resolve_root("shrec16-multipart", args.data)
+    root = resolve_root("shrec16-multipart", args.data, "--data")
     probs = list(
         shrec16_multipart(root, "cuts", classes=args.classes.split(","), per_class=1, m=3, seed=0)
     )

@@ -183,8 +183,11 @@ class Problem:
 # --------------------------------------------------------------------------------------------
 
 
-def resolve_root(protocol: str, root: str | Path | None) -> Path:
-    """The dataset folder of a protocol: ``root``, its known sub-folder, or ``$SPFC_DATA``'s."""
+def resolve_root(protocol: str, root: str | Path | None, flag: str = "--root") -> Path:
+    """The dataset folder of a protocol: ``root``, its known sub-folder, or ``$SPFC_DATA``'s.
+
+    ``flag`` is the command-line option the caller reads ``root`` from, named in the errors.
+    """
     from .datasets import default_data_root
 
     sub = {
@@ -194,10 +197,10 @@ def resolve_root(protocol: str, root: str | Path | None) -> Path:
     }.get(protocol)
     if root is None:
         if protocol == "pairs":
-            raise InputError("--root", "the pairs protocol needs --root FILE.csv")
+            raise InputError(flag, f"the pairs protocol needs {flag} FILE.csv")
         env = default_data_root()
         if env is None:
-            raise InputError("--root", "not given and SPFC_DATA is unset")
+            raise InputError(flag, "not given and SPFC_DATA is unset")
         root = env
     p = Path(root)
     if not p.exists():

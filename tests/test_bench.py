@@ -296,3 +296,15 @@ def test_bench_shrec16_one_problem(tmp_path):
     assert s["n_problems"] == 1 and s["problems"][0]["name"] == "cuts_cat_shape_1"
     assert "symmetric_mean_geodesic_error" in s
     assert s["symmetric_mean_geodesic_error"] <= s["mean_geodesic_error"] + 1e-12
+
+
+def test_resolve_root_names_the_callers_flag(monkeypatch, tmp_path) -> None:
+    from spfc_core.errors import InputError
+
+    monkeypatch.delenv("SPFC_DATA", raising=False)
+    with pytest.raises(InputError, match=r"--root.*not given and SPFC_DATA is unset"):
+        bench.resolve_root("shrec16", None)
+    with pytest.raises(InputError, match=r"--data.*not given and SPFC_DATA is unset"):
+        bench.resolve_root("shrec16-multipart", None, "--data")
+    (tmp_path / "shrec16_partial_train").mkdir()
+    assert bench.resolve_root("shrec16", tmp_path) == tmp_path / "shrec16_partial_train"
