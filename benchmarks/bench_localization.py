@@ -45,7 +45,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from spfc_core.bench import resolve_root  # noqa: E402
+from spfc_core.bench import resolve_root_or_exit  # noqa: E402
 from spfc_core.config import SolverConfig  # noqa: E402
 from spfc_core.datasets import shrec16_multipart  # noqa: E402
 from spfc_core.evaluate import indicator_iou  # noqa: E402
@@ -98,7 +98,7 @@ def main() -> None:
     ap.add_argument("--data", default=None, help="data folder (default: $SPFC_DATA)")
     args = ap.parse_args()
     warnings.filterwarnings("ignore")
-    root = resolve_root("shrec16-multipart", args.data, "--data")
+    root = resolve_root_or_exit("shrec16-multipart", args.data)
     probs = list(
         shrec16_multipart(
             root,

@@ -32,7 +32,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from spfc_core.bench import resolve_root  # noqa: E402
+from spfc_core.bench import resolve_root_or_exit  # noqa: E402
 from spfc_core.config import SolverConfig  # noqa: E402
 from spfc_core.datasets import shrec16_multipart  # noqa: E402
 from spfc_core.hamiltonian import (  # noqa: E402
@@ -94,7 +94,7 @@ def main() -> None:
     args = ap.parse_args()
     warnings.filterwarnings("ignore")
     solver_cfg = SolverConfig()
-    root = resolve_root("shrec16-multipart", args.data, "--data")
+    root = resolve_root_or_exit("shrec16-multipart", args.data)
     pieces = []
     for pb in shrec16_multipart(
         root, "cuts", classes=args.classes.split(","), per_class=args.per_class, m=3, seed=0

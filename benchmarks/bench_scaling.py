@@ -77,7 +77,7 @@ from scipy.spatial import cKDTree
 from threadpoolctl import threadpool_limits
 
 from spfc_core import descriptors as dsc
-from spfc_core.bench import resolve_root
+from spfc_core.bench import resolve_root_or_exit
 from spfc_core.config import MatchConfig
 from spfc_core.datasets import GroundTruth, MultiPartProblem, Shrec16Partial, make_multipart
 from spfc_core.evaluate import GeodesicEvaluator
@@ -483,7 +483,7 @@ def main(argv: list[str] | None = None) -> int:
     for s in sizes:
         if s != "native" and not s.isdigit():
             ap.error(f"--sizes: {s!r} is neither a vertex count nor 'native'")
-    ds = Shrec16Partial(resolve_root("shrec16-multipart", args.data, "--data"))
+    ds = Shrec16Partial(resolve_root_or_exit("shrec16-multipart", args.data))
     cfg = MatchConfig()
     try:
         import numba

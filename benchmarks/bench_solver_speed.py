@@ -24,7 +24,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from spfc_core.bench import resolve_root  # noqa: E402
+from spfc_core.bench import resolve_root_or_exit  # noqa: E402
 from spfc_core.config import MatchConfig  # noqa: E402
 from spfc_core.datasets import shrec16_multipart  # noqa: E402
 from spfc_core.pipeline import match  # noqa: E402
@@ -36,7 +36,7 @@ def main() -> None:
     ap.add_argument("--data", default=None, help="data folder (default: $SPFC_DATA)")
     args = ap.parse_args()
     warnings.filterwarnings("ignore")
-    root = resolve_root("shrec16-multipart", args.data, "--data")
+    root = resolve_root_or_exit("shrec16-multipart", args.data)
     probs = list(
         shrec16_multipart(root, "cuts", classes=args.classes.split(","), per_class=1, m=3, seed=0)
     )

@@ -306,5 +306,7 @@ def test_resolve_root_names_the_callers_flag(monkeypatch, tmp_path) -> None:
         bench.resolve_root("shrec16", None)
     with pytest.raises(InputError, match=r"--data.*not given and SPFC_DATA is unset"):
         bench.resolve_root("shrec16-multipart", None, "--data")
+    with pytest.raises(SystemExit, match=r"error: --data: not given and SPFC_DATA is unset"):
+        bench.resolve_root_or_exit("shrec16-multipart", None)
     (tmp_path / "shrec16_partial_train").mkdir()
     assert bench.resolve_root("shrec16", tmp_path) == tmp_path / "shrec16_partial_train"
