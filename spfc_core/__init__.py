@@ -1,5 +1,10 @@
 """SPFC core: non-rigid multi-part shape matching (no Qt, pyvista or vtk imports here)."""
 
+from ._numba_cache import configure as _configure_numba_cache
+
+_configure_numba_cache()  # before any numba import: the JIT cache never goes into the package
+
+# ruff: noqa: E402
 from .errors import Cancelled, GroundTruthError, InputError, MeshError, MeshWarning, SPFCError
 from .mesh import Shape, load_mesh, normalize_together
 
