@@ -339,9 +339,76 @@ def _triangulate(faces: NDArray | list, source: str) -> IntArray:
 # --------------------------------------------------------------------------------------------
 
 
-@dataclass(eq=False)
+#: Cached properties that depend only on the connectivity, never on the vertex positions.
+#: :meth:`Shape.scaled` carries them over unchanged.
+TOPOLOGY_CACHES = (
+    "_edge_face_counts",
+    "boundary_edges",
+    "nonmanifold_edges",
+    "boundary_vertices",
+    "interior_vertices",
+    "boundary_loops",
+    "adjacency",
+    "component_labels",
+)
+
+
+def _frozen_array(values: NDArray, dtype: type) -> NDArray:
+    """A C-contiguous read-only array of ``values``, copied unless it already is one.
+
+    An array is shared only when it and every array it views are read-only, so nobody can
+    change a :class:`Shape`'s data through another reference.
+    """
+    arr = np.asarray(values, dtype=dtype)
+    if not arr.flags.c_contiguous or _writable_somewhere(arr):
+        arr = np.array(arr, dtype=dtype, order="C", copy=True)
+    arr.flags.writeable = False
+    return arr
+
+
+def _writable_somewhere(arr: NDArray) -> bool:
+    base: object = arr
+    while isinstance(base, np.ndarray):
+        if base.flags.writeable:
+            return True
+        base = base.base
+    return False
+
+
+def _freeze(value: object) -> object:
+    """Make the arrays of a cached value read-only (arrays, sparse matrices, tuples, lists)."""
+    if isinstance(value, np.ndarray):
+        value.flags.writeable = False
+    elif sp.issparse(value):
+        for name in ("data", "indices", "indptr"):
+            arr = getattr(value, name, None)
+            if isinstance(arr, np.ndarray):
+                arr.flags.writeable = False
+    elif isinstance(value, tuple | list):
+        for item in value:
+            _freeze(item)
+    return value
+
+
+class _ReadOnlyCachedProperty(cached_property):
+    """:func:`functools.cached_property` whose cached arrays are read-only.
+
+    Callers get the cached object itself (no copy), so an in-place write would corrupt every
+    later use; read-only arrays make such a write fail instead.
+    """
+
+    def __get__(self, instance: object, owner: type | None = None) -> object:
+        if instance is None:
+            return self
+        cache = instance.__dict__
+        if self.attrname in cache:
+            return cache[self.attrname]
+        return _freeze(super().__get__(instance, owner))
+
+
+@dataclass(frozen=True, eq=False)
 class Shape:
-    """A triangle mesh with lazily computed, cached geometry and spectra.
+    """An immutable triangle mesh with lazily computed, cached geometry and spectra.
 
     Parameters
     ----------
@@ -359,8 +426,10 @@ class Shape:
     -----
     Units are the input's. Use :func:`normalize_together` to put a full shape and its parts in
     the problem's common scale (the full shape's area becomes 1). Every derived quantity
-    (areas, mass, stiffness, eigenpairs) is computed on first use and cached; the arrays are
-    treated as immutable.
+    (areas, mass, stiffness, eigenpairs) is computed on first use and cached, so a Shape is
+    immutable: assigning an attribute raises :class:`dataclasses.FrozenInstanceError`, and
+    its arrays and the cached arrays are read-only (an in-place write raises ``ValueError``).
+    A changed mesh is a new Shape (:meth:`scaled`, :meth:`submesh`, ``dataclasses.replace``).
     """
 
     vertices: FloatArray
@@ -369,15 +438,25 @@ class Shape:
     source: str = "<array>"
     vertex_ids: IntArray | None = None
     n_source_vertices: int | None = None
-    _eig_cache: dict = field(default_factory=dict, repr=False)
+    _eig_cache: dict = field(default_factory=dict, init=False, repr=False)
 
     def __post_init__(self) -> None:
-        self.vertices = np.ascontiguousarray(self.vertices, dtype=np.float64)
-        self.faces = np.ascontiguousarray(self.faces, dtype=np.int64)
+        vertices = _frozen_array(self.vertices, np.float64)
+        object.__setattr__(self, "vertices", vertices)
+        object.__setattr__(self, "faces", _frozen_array(self.faces, np.int64))
         if self.vertex_ids is None:
-            self.vertex_ids = np.arange(len(self.vertices), dtype=np.int64)
-        self.vertices.setflags(write=False)
-        self.faces.setflags(write=False)
+            ids: NDArray = np.arange(len(vertices), dtype=np.int64)
+        else:
+            ids = self.vertex_ids
+        object.__setattr__(self, "vertex_ids", _frozen_array(ids, np.int64))
+
+    def __setstate__(self, state: dict) -> None:
+        # Unpickled arrays come back writable: freeze them again.
+        self.__dict__.update(state)
+        for value in state.values():
+            _freeze(value)
+        for evals, evecs in state.get("_eig_cache", {}).values():
+            _freeze((evals, evecs))
 
     # ---- construction --------------------------------------------------------------------
 
@@ -416,8 +495,18 @@ class Shape:
             )
 
     def scaled(self, factor: float, name: str | None = None) -> Shape:
-        """A copy with vertices multiplied by ``factor`` (areas scale by ``factor**2``)."""
-        return Shape(
+        """A copy with vertices multiplied by ``factor`` (areas scale by ``factor**2``).
+
+        The copy keeps this shape's topology caches (:data:`TOPOLOGY_CACHES`) and its cached
+        eigenpairs, rescaled analytically: with vertices times ``factor`` the mass scales by
+        ``factor**2``, so Laplacian eigenvalues scale by ``1 / factor**2`` and mass-orthonormal
+        eigenvectors by ``1 / |factor|``. Geometry (areas, mass, stiffness) is cheap and is
+        recomputed from the scaled vertices, so it is bit-identical to a fresh Shape's.
+        """
+        factor = float(factor)
+        if not np.isfinite(factor) or factor == 0:
+            raise MeshError(self.source, f"scale factor must be finite and non-zero, got {factor}")
+        out = Shape(
             self.vertices * factor,
             self.faces,
             name or self.name,
@@ -425,6 +514,12 @@ class Shape:
             self.vertex_ids,
             self.n_source_vertices,
         )
+        for attr in TOPOLOGY_CACHES:
+            if attr in self.__dict__:
+                out.__dict__[attr] = self.__dict__[attr]
+        for kind, (evals, evecs) in self._eig_cache.items():
+            out._eig_cache[kind] = _freeze((evals / factor**2, evecs / abs(factor)))
+        return out
 
     def submesh(self, vertex_mask: NDArray, name: str | None = None) -> tuple[Shape, IntArray]:
         """Sub-mesh of the faces whose three vertices are all in ``vertex_mask``.
@@ -471,19 +566,19 @@ class Shape:
 
     # ---- geometry ------------------------------------------------------------------------
 
-    @cached_property
+    @_ReadOnlyCachedProperty
     def face_areas(self) -> FloatArray:
         """(f,) triangle areas."""
         v, f = self.vertices, self.faces
         cr = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
         return 0.5 * np.linalg.norm(cr, axis=1)
 
-    @cached_property
+    @_ReadOnlyCachedProperty
     def area(self) -> float:
         """Total surface area."""
         return float(self.face_areas.sum())
 
-    @cached_property
+    @_ReadOnlyCachedProperty
     def face_normals(self) -> FloatArray:
         """(f, 3) unit face normals (zero for degenerate faces)."""
         v, f = self.vertices, self.faces
@@ -491,7 +586,7 @@ class Shape:
         nrm = np.linalg.norm(cr, axis=1, keepdims=True)
         return np.divide(cr, nrm, out=np.zeros_like(cr), where=nrm > 0)
 
-    @cached_property
+    @_ReadOnlyCachedProperty
     def vertex_normals(self) -> FloatArray:
         """(n, 3) area-weighted unit vertex normals."""
         acc = np.zeros_like(self.vertices)
@@ -501,7 +596,7 @@ class Shape:
         nrm = np.linalg.norm(acc, axis=1, keepdims=True)
         return np.divide(acc, nrm, out=np.zeros_like(acc), where=nrm > 0)
 
-    @cached_property
+    @_ReadOnlyCachedProperty
     def mass(self) -> FloatArray:
         """(n,) lumped mass: one third of the area of the incident faces."""
         m = np.bincount(
@@ -511,7 +606,7 @@ class Shape:
         )
         return m
 
-    @cached_property
+    @_ReadOnlyCachedProperty
     def stiffness(self) -> sp.csr_matrix:
         """(n, n) positive semi-definite cotangent stiffness matrix (½ cot weights)."""
         from .spectral import cotangent_stiffness
@@ -520,7 +615,7 @@ class Shape:
 
     # ---- topology ------------------------------------------------------------------------
 
-    @cached_property
+    @_ReadOnlyCachedProperty
     def _edge_face_counts(self) -> tuple[IntArray, IntArray]:
         f = self.faces
         e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
@@ -535,31 +630,31 @@ class Shape:
         """(e, 2) unique undirected edges, sorted pairs."""
         return self._edge_face_counts[0]
 
-    @cached_property
+    @_ReadOnlyCachedProperty
     def boundary_edges(self) -> IntArray:
         """(b, 2) edges used by exactly one face."""
         edges, counts = self._edge_face_counts
         return edges[counts == 1]
 
-    @cached_property
+    @_ReadOnlyCachedProperty
     def nonmanifold_edges(self) -> IntArray:
         """(b, 2) edges used by more than two faces."""
         edges, counts = self._edge_face_counts
         return edges[counts > 2]
 
-    @cached_property
+    @_ReadOnlyCachedProperty
     def boundary_vertices(self) -> IntArray:
         """(b,) sorted indices of vertices on a boundary edge."""
         return np.unique(self.boundary_edges.ravel())
 
-    @cached_property
+    @_ReadOnlyCachedProperty
     def interior_vertices(self) -> IntArray:
         """(n - b,) indices of vertices on no boundary edge."""
         mask = np.ones(self.n_vertices, dtype=bool)
         mask[self.boundary_vertices] = False
         return np.flatnonzero(mask)
 
-    @cached_property
+    @_ReadOnlyCachedProperty
     def boundary_loops(self) -> list[IntArray]:
         """Closed boundary loops as ordered vertex arrays (longest first).
 
@@ -599,7 +694,7 @@ class Shape:
         loops.sort(key=len, reverse=True)
         return loops
 
-    @cached_property
+    @_ReadOnlyCachedProperty
     def adjacency(self) -> sp.csr_matrix:
         """(n, n) symmetric 0/1 vertex adjacency."""
         e = self.edges
@@ -609,7 +704,7 @@ class Shape:
         )
         return a.tocsr()
 
-    @cached_property
+    @_ReadOnlyCachedProperty
     def component_labels(self) -> IntArray:
         """(n,) connected-component label of each vertex (0 = largest component)."""
         from scipy.sparse.csgraph import connected_components
@@ -674,7 +769,7 @@ class Shape:
         evals, evecs = laplacian_eigenpairs(
             self.stiffness, self.mass, k, subset=idx, ref_area=self.area
         )
-        self._eig_cache[kind] = (evals, evecs)
+        self._eig_cache[kind] = _freeze((evals, evecs))
         return evals, evecs
 
 

@@ -1,4 +1,6 @@
+import dataclasses
 import gzip
+import pickle
 import warnings
 
 import numpy as np
@@ -230,3 +232,106 @@ def test_arrays_are_read_only():
     s = grid(4)
     with pytest.raises(ValueError):
         s.vertices[0, 0] = 1.0
+
+
+def test_shape_is_immutable():
+    s = grid(5)
+    area = s.area
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        s.vertices = 2 * s.vertices
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        s.name = "other"
+    assert s.area == area
+    with pytest.raises(ValueError):
+        s.faces[0, 0] = 1
+    with pytest.raises(ValueError):
+        s.vertex_ids[0] = 3
+    # cached arrays are the cache itself: an in-place write must fail, not corrupt it
+    with pytest.raises(ValueError):
+        s.mass[0] = 1.0
+    with pytest.raises(ValueError):
+        s.boundary_vertices[0] = 1
+    _, evecs = s.eigenpairs(4)
+    with pytest.raises(ValueError):
+        evecs[0, 0] = 1.0
+
+
+def test_shape_does_not_alias_callers_arrays():
+    g = grid(5)
+    verts = np.array(g.vertices)
+    s = Shape(verts, np.array(g.faces))
+    area = s.area
+    verts *= 2.0  # the caller's array stays writable and the shape does not see the change
+    assert s.area == area
+    np.testing.assert_array_equal(s.vertices, g.vertices)
+
+
+def test_replace_gives_a_fresh_shape():
+    s = grid(5)
+    _ = s.area, s.eigenpairs(3)
+    t = dataclasses.replace(s, vertices=2 * s.vertices)
+    assert t.area == pytest.approx(4 * s.area)
+    assert not t._eig_cache
+
+
+def test_pickled_shape_stays_read_only():
+    s = grid(5)
+    _ = s.mass, s.eigenpairs(3)
+    t = pickle.loads(pickle.dumps(s))
+    with pytest.raises(ValueError):
+        t.vertices[0, 0] = 1.0
+    with pytest.raises(ValueError):
+        t.mass[0] = 1.0
+    with pytest.raises(ValueError):
+        t.eigenpairs(3)[1][0, 0] = 1.0
+
+
+def _bumpy_disc() -> Shape:
+    """An open mesh without symmetries, so that its eigenvalues are simple."""
+    g = grid(15, size=1.0)
+    x, y = g.vertices[:, 0], g.vertices[:, 1]
+    z = 0.15 * np.sin(3.1 * x + 0.4) * np.cos(2.3 * y - 0.2) + 0.05 * x * y
+    return Shape(np.c_[x * 1.3, y, z], g.faces, name="bumpy")
+
+
+@pytest.mark.parametrize("factor", [0.37, 5.0])
+def test_scaled_keeps_topology_and_rescales_eigenpairs(factor, monkeypatch):
+    import spfc_core.spectral as spectral
+
+    s = _bumpy_disc()
+    _ = s.boundary_loops, s.interior_vertices, s.adjacency, s.component_labels, s.edges
+    ev_n, vec_n = s.eigenpairs(12)
+    ev_d, vec_d = s.dirichlet_eigenpairs(10)
+    t = s.scaled(factor)
+    ev_t_n, vec_t_n = t.eigenpairs(12)
+    ev_t_d, vec_t_d = t.dirichlet_eigenpairs(10)
+    for attr in ("_edge_face_counts", "boundary_vertices", "adjacency", "component_labels"):
+        assert t.__dict__[attr] is s.__dict__[attr]
+    assert t.boundary_loops is s.boundary_loops
+    fresh = Shape(s.vertices * factor, s.faces)
+    assert t.area == fresh.area and np.array_equal(t.mass, fresh.mass)
+    for got, ref in (
+        ((ev_t_n, vec_t_n), fresh.eigenpairs(12)),
+        ((ev_t_d, vec_t_d), fresh.dirichlet_eigenpairs(10)),
+    ):
+        (ev_t, vec_t), (ev_f, vec_f) = got, ref
+        np.testing.assert_allclose(ev_t, ev_f, rtol=1e-8, atol=1e-8)
+        signs = np.sign(np.sum(vec_t * vec_f * fresh.mass[:, None], axis=0))
+        np.testing.assert_allclose(vec_t * signs, vec_f, atol=1e-8 * np.abs(vec_f).max())
+        gram = vec_t.T @ (fresh.mass[:, None] * vec_t)
+        np.testing.assert_allclose(gram, np.eye(gram.shape[0]), atol=1e-10)
+    # the rescaled pairs were carried, not recomputed
+    np.testing.assert_array_equal(ev_t_n, ev_n / factor**2)
+    np.testing.assert_array_equal(vec_t_d, vec_d / factor)
+
+    def no_solve(*args, **kwargs):
+        raise AssertionError("scaled() recomputed eigenpairs")
+
+    monkeypatch.setattr(spectral, "laplacian_eigenpairs", no_solve)
+    s.scaled(factor).eigenpairs(12)
+    s.scaled(factor).dirichlet_eigenpairs(10)
+
+
+def test_scaled_rejects_zero_factor():
+    with pytest.raises(MeshError, match="non-zero"):
+        grid(4).scaled(0.0)
