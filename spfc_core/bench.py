@@ -552,7 +552,7 @@ def _match(full, parts, config, callback=None, cancel=None):
 
 def run_problem(prob: Problem, config_dict: dict[str, Any]) -> dict[str, Any]:
     """Load, match and evaluate one problem; return its row (see :func:`summarize_rows`)."""
-    from .export import evaluate_result
+    from .evaluate import evaluate_result
 
     t0 = time.perf_counter()
     lp = load_problem(prob)

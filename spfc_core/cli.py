@@ -151,10 +151,14 @@ def _print_evaluation(evaluation: dict, timings: dict) -> None:
             f"<0.075: {_fmt(row['frac_below_0.075'], '.1%')}, IoU {_fmt(row['iou'], '.3f')}"
         )
     al = evaluation["all"]
-    print(
-        f"  all parts: mean geodesic error {_fmt(al['mean_geodesic_error'])}, "
-        f"mean IoU {_fmt(al['mean_iou'], '.3f')}"
+    over = evaluation.get("mean_over_parts")
+    line = (
+        f"  all parts: mean geodesic error {_fmt(al['mean_geodesic_error'])} "
+        f"({al.get('label', 'pooled over all part points')})"
     )
+    if over is not None:
+        line += f", {_fmt(over['mean_geodesic_error'])} ({over['label']})"
+    print(line + f"; IoU {_fmt(al['mean_iou'], '.3f')} (mean over parts)")
     print(
         "  time: "
         + ", ".join(f"{k} {v:.2f} s" for k, v in timings.items() if isinstance(v, int | float))
@@ -165,7 +169,8 @@ def _cmd_match(args: argparse.Namespace) -> int:
     import shlex
 
     from .datasets import load_ground_truth
-    from .export import evaluate_result, export_result
+    from .evaluate import evaluate_result
+    from .export import export_result
     from .mesh import load_mesh
     from .pipeline import check_problem
 
@@ -213,7 +218,8 @@ def _cmd_match(args: argparse.Namespace) -> int:
 
 def _cmd_demo(args: argparse.Namespace) -> int:
     from .demo import load_demo
-    from .export import evaluate_result, export_result
+    from .evaluate import evaluate_result
+    from .export import export_result
 
     t0 = time.perf_counter()
     problem = load_demo()

@@ -38,6 +38,7 @@ import logging
 import threading
 from collections import OrderedDict
 from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import potpourri3d as pp3d
@@ -45,6 +46,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from .errors import Cancelled, InputError, MeshError
 from .mesh import Shape
+
+if TYPE_CHECKING:
+    from .datasets import GroundTruth
+    from .pipeline import MatchResult
 
 log = logging.getLogger(__name__)
 
@@ -622,3 +627,200 @@ def multi_part_iou(
         [indicator_iou(full, e, g, level) for e, g in zip(etas, gt_masks, strict=True)],
         dtype=np.float64,
     )
+
+
+# --------------------------------------------------------------------------------------------
+# Summaries over the parts of a problem
+# --------------------------------------------------------------------------------------------
+
+#: The statistics of :func:`summarize_errors` that the problem summaries report.
+SUMMARY_KEYS = (
+    "mean_geodesic_error",
+    "frac_below_0.05",
+    "frac_below_0.075",
+    "n_points",
+    "n_unmatched",
+    "curve",
+)
+
+
+def _nanmean(values: Sequence[float]) -> float:
+    arr = np.asarray(values, dtype=np.float64)
+    return float(np.nanmean(arr)) if np.isfinite(arr).any() else float("nan")
+
+
+def summarize_parts(
+    errors: Sequence[ArrayLike | None],
+    ious: Sequence[float | None] | None = None,
+    thresholds: ArrayLike = THRESHOLDS,
+) -> dict[str, Any]:
+    """Accuracy of a multi-part problem under both definitions of "the mean error".
+
+    A problem's mean error is either *pooled* (every evaluated point of every part weighs the
+    same, so large parts weigh more) or the *mean over parts* (every part weighs the same).
+    Both are reported, always labelled, so that the CLI, ``report.json`` and the app agree.
+
+    Parameters
+    ----------
+    errors : sequence of (n_i,) arrays or None
+        Per-vertex errors of every part (:meth:`GeodesicEvaluator.errors`: ``nan`` not
+        evaluated, ``inf`` unmatched); ``None`` for a part without ground truth (skipped).
+    ious : sequence of float or None, optional
+        Region IoU of every part, same order (``None``/``nan`` entries skipped).
+    thresholds : (t,) array
+        Thresholds of the curves.
+
+    Returns
+    -------
+    dict
+        ``parts``: per input part, :func:`summarize_errors` (+ ``iou``) or ``None``.
+        ``pooled``: :func:`summarize_errors` of all evaluated points together, plus
+        ``label`` ("pooled over all N part points").
+        ``mean_over_parts``: ``mean_geodesic_error``, ``frac_below_0.05``,
+        ``frac_below_0.075``, ``iou`` and ``curve`` averaged over the evaluated parts
+        (nan-mean), ``n_parts``, and ``label`` ("mean over parts").
+    """
+    if ious is not None and len(ious) != len(errors):
+        raise InputError("ious", f"got {len(ious)} IoUs for {len(errors)} parts")
+    per_part: list[dict | None] = []
+    pooled_errors = []
+    for i, err in enumerate(errors):
+        if err is None:
+            per_part.append(None)
+            continue
+        e = _as_errors(err)
+        pooled_errors.append(e)
+        row = summarize_errors(e, thresholds)
+        iou = None if ious is None else ious[i]
+        row["iou"] = float("nan") if iou is None else float(iou)
+        per_part.append(row)
+    rows = [r for r in per_part if r is not None]
+    pooled = summarize_errors(
+        np.concatenate(pooled_errors) if pooled_errors else np.zeros(0), thresholds
+    )
+    pooled["label"] = f"pooled over all {pooled['n_points']} part points"
+    n_t = len(np.atleast_1d(np.asarray(thresholds)))
+    mean_over_parts: dict[str, Any] = {
+        key: _nanmean([r[key] for r in rows])
+        for key in ("mean_geodesic_error", "frac_below_0.05", "frac_below_0.075", "iou")
+    }
+    curves = np.array([r["curve"] for r in rows], dtype=np.float64).reshape(len(rows), n_t)
+    mean_over_parts["curve"] = (
+        np.nanmean(curves, axis=0).tolist()
+        if len(rows) and np.isfinite(curves).any()
+        else [float("nan")] * n_t
+    )
+    mean_over_parts["n_parts"] = len(rows)
+    mean_over_parts["label"] = "mean over parts"
+    return {"parts": per_part, "pooled": pooled, "mean_over_parts": mean_over_parts}
+
+
+# --------------------------------------------------------------------------------------------
+# Evaluation of a match result
+# --------------------------------------------------------------------------------------------
+
+
+def _vertex_map(gt: Any) -> NDArray[np.int64]:
+    return np.asarray(getattr(gt, "vertex_map", gt), dtype=np.int64)
+
+
+def evaluate_result(
+    full: Shape,
+    parts: Sequence[Shape],
+    result: MatchResult,
+    gts: Sequence[GroundTruth | NDArray],
+    gts_sym: Sequence[GroundTruth | NDArray | None] | None = None,
+    evaluator: GeodesicEvaluator | None = None,
+    rings: int = 1,
+) -> dict[str, Any]:
+    """Per-part accuracy of a match against ground truth (``report.json``, the GUI IoU table).
+
+    Parameters
+    ----------
+    full : Shape
+    parts : list of Shape
+    result : MatchResult
+    gts : list of GroundTruth or (n_i,) int arrays
+        Ground truth of every part (``-1`` = unknown), in the loaded shapes' indices; the
+        i-th goes with the i-th part.
+    gts_sym : list, optional
+        Symmetric ground truths (SHREC'16 ``.baryc_gt_sym``); ``None`` entries are skipped.
+        When given, each part also gets ``symmetric_mean_geodesic_error``: the mean error
+        against the better of the direct and symmetric ground truth
+        (:func:`symmetry_aware`).
+    evaluator : GeodesicEvaluator, optional
+        Reused when given (its row cache carries over); must be built on ``full``.
+    rings : int
+        Closing rings of the ground-truth region (:func:`gt_region`).
+
+    Returns
+    -------
+    dict
+        ``parts``: one dict per part with ``name``, ``mean_geodesic_error``,
+        ``frac_below_0.05``, ``frac_below_0.075`` (errors in units of sqrt(area(full)),
+        Kim protocol, see :func:`summarize_errors`), ``n_points``,
+        ``n_unmatched``, ``iou`` (area-weighted IoU of ``{η_i > 0.5}`` with the ground-truth
+        region) and ``curve`` (cumulative curve over
+        :data:`THRESHOLDS`). ``all``: the same statistics pooled over the points of every
+        part, with ``label`` ("pooled over all N part points"), and ``mean_iou`` (nan-mean
+        over parts). ``mean_over_parts``: the part means (see :func:`summarize_parts`).
+        ``thresholds``.
+
+    Raises
+    ------
+    InputError
+        When the number of ground truths differs from the number of parts, or a ground
+        truth does not fit its part.
+    """
+    if len(gts) != len(parts) or len(result.parts) != len(parts):
+        raise InputError(
+            "gt",
+            f"got {len(gts)} ground truths for {len(parts)} parts "
+            f"({len(result.parts)} in the result); give one per part, in order",
+        )
+    ev = evaluator if evaluator is not None else GeodesicEvaluator(full)
+    if ev.full is not full and ev.full.n_vertices != full.n_vertices:
+        raise InputError("evaluator", "was built on another full shape")
+    rows, all_err, all_sym, ious = [], [], [], []
+    for i, (part, pres, gt) in enumerate(zip(parts, result.parts, gts, strict=True)):
+        vm = _vertex_map(gt)
+        src = getattr(gt, "source", f"ground truth {i + 1}")
+        if vm.shape != (part.n_vertices,):
+            raise InputError(
+                src, f"has {vm.size} rows but part {part.name!r} has {part.n_vertices} vertices"
+            )
+        if vm.size and vm.max() >= full.n_vertices:
+            raise InputError(
+                src, f"index {int(vm.max())} outside the full shape's {full.n_vertices} vertices"
+            )
+        all_err.append(ev.errors(pres.p2p, vm))
+        ious.append(indicator_iou(full, pres.eta, gt_region(full, vm, rings=rings)))
+        sym = None if gts_sym is None else gts_sym[i]
+        if sym is not None:
+            e_sym, used = symmetry_aware(ev, pres.p2p, vm, _vertex_map(sym))
+            all_sym.append((e_sym, used))
+        else:
+            all_sym.append(None)
+    summary = summarize_parts(all_err, ious)
+    for part, part_summary, sym_entry in zip(parts, summary["parts"], all_sym, strict=True):
+        row = {"name": part.name, **{k: part_summary[k] for k in SUMMARY_KEYS}}
+        row["iou"] = part_summary["iou"]
+        if sym_entry is not None:
+            e_sym, used = sym_entry
+            row["symmetric_mean_geodesic_error"] = summarize_errors(e_sym)["mean_geodesic_error"]
+            row["symmetric_used_sym"] = bool(used)
+        rows.append(row)
+    pooled = summary["pooled"]
+    out_all: dict[str, Any] = {k: pooled[k] for k in SUMMARY_KEYS}
+    out_all["label"] = pooled["label"]
+    out_all["mean_iou"] = summary["mean_over_parts"]["iou"]
+    if all(s is not None for s in all_sym) and all_sym:
+        out_all["symmetric_mean_geodesic_error"] = summarize_errors(
+            np.concatenate([s[0] for s in all_sym])
+        )["mean_geodesic_error"]
+    return {
+        "parts": rows,
+        "all": out_all,
+        "mean_over_parts": summary["mean_over_parts"],
+        "thresholds": THRESHOLDS.tolist(),
+    }

@@ -25,7 +25,7 @@ Files written into ``outdir``
 ``report.json``
     ``parameters`` (``MatchConfig.to_dict()``), ``versions``, ``timings`` (seconds per stage),
     ``parts`` (name, vertices, file) and, when ground truth is given, ``evaluation``
-    (:func:`evaluate_result`). Non-finite numbers are written as ``null``.
+    (:func:`spfc_core.evaluate.evaluate_result`). Non-finite numbers are written as ``null``.
 
 Atomicity
 ---------
@@ -66,7 +66,6 @@ __all__ = [
     "DEFAULT_PALETTE",
     "atomic_write_bytes",
     "atomic_write_json",
-    "evaluate_result",
     "export_result",
     "label_colors",
     "part_file_stems",
@@ -469,137 +468,6 @@ def _parse_ply(data: bytes, p: Path):
 
 
 # --------------------------------------------------------------------------------------------
-# Evaluation
-# --------------------------------------------------------------------------------------------
-
-
-def _vertex_map(gt: Any) -> NDArray[np.int64]:
-    return np.asarray(getattr(gt, "vertex_map", gt), dtype=np.int64)
-
-
-def evaluate_result(
-    full: Shape,
-    parts: Sequence[Shape],
-    result: MatchResult,
-    gts: Sequence[GroundTruth | NDArray],
-    gts_sym: Sequence[GroundTruth | NDArray | None] | None = None,
-    evaluator: GeodesicEvaluator | None = None,
-    rings: int = 1,
-) -> dict[str, Any]:
-    """Per-part accuracy of a match against ground truth (``report.json``, the GUI IoU table).
-
-    Parameters
-    ----------
-    full : Shape
-    parts : list of Shape
-    result : MatchResult
-    gts : list of GroundTruth or (n_i,) int arrays
-        Ground truth of every part (``-1`` = unknown), in the loaded shapes' indices; the
-        i-th goes with the i-th part.
-    gts_sym : list, optional
-        Symmetric ground truths (SHREC'16 ``.baryc_gt_sym``); ``None`` entries are skipped.
-        When given, each part also gets ``symmetric_mean_geodesic_error``: the mean error
-        against the better of the direct and symmetric ground truth
-        (:func:`spfc_core.evaluate.symmetry_aware`).
-    evaluator : GeodesicEvaluator, optional
-        Reused when given (its row cache carries over); must be built on ``full``.
-    rings : int
-        Closing rings of the ground-truth region (:func:`spfc_core.evaluate.gt_region`).
-
-    Returns
-    -------
-    dict
-        ``parts``: one dict per part with ``name``, ``mean_geodesic_error``,
-        ``frac_below_0.05``, ``frac_below_0.075`` (errors in units of sqrt(area(full)),
-        Kim protocol, see :func:`spfc_core.evaluate.summarize_errors`), ``n_points``,
-        ``n_unmatched``, ``iou`` (area-weighted IoU of ``{η_i > 0.5}`` with the ground-truth
-        region) and ``curve`` (cumulative curve over
-        :data:`spfc_core.evaluate.THRESHOLDS`). ``all``: the same statistics pooled over
-        the points of every part, and ``mean_iou`` (nan-mean over parts). ``thresholds``.
-
-    Raises
-    ------
-    InputError
-        When the number of ground truths differs from the number of parts, or a ground
-        truth does not fit its part.
-    """
-    from .evaluate import (
-        THRESHOLDS,
-        GeodesicEvaluator,
-        gt_region,
-        indicator_iou,
-        summarize_errors,
-        symmetry_aware,
-    )
-
-    if len(gts) != len(parts) or len(result.parts) != len(parts):
-        raise InputError(
-            "gt",
-            f"got {len(gts)} ground truths for {len(parts)} parts "
-            f"({len(result.parts)} in the result); give one per part, in order",
-        )
-    ev = evaluator if evaluator is not None else GeodesicEvaluator(full)
-    if ev.full is not full and ev.full.n_vertices != full.n_vertices:
-        raise InputError("evaluator", "was built on another full shape")
-    rows, all_err, all_sym = [], [], []
-    for i, (part, pres, gt) in enumerate(zip(parts, result.parts, gts, strict=True)):
-        vm = _vertex_map(gt)
-        src = getattr(gt, "source", f"ground truth {i + 1}")
-        if vm.shape != (part.n_vertices,):
-            raise InputError(
-                src, f"has {vm.size} rows but part {part.name!r} has {part.n_vertices} vertices"
-            )
-        if vm.size and vm.max() >= full.n_vertices:
-            raise InputError(
-                src, f"index {int(vm.max())} outside the full shape's {full.n_vertices} vertices"
-            )
-        err = ev.errors(pres.p2p, vm)
-        s = summarize_errors(err)
-        row = {
-            "name": part.name,
-            **{
-                k: s[k]
-                for k in (
-                    "mean_geodesic_error",
-                    "frac_below_0.05",
-                    "frac_below_0.075",
-                    "n_points",
-                    "n_unmatched",
-                    "curve",
-                )
-            },
-        }
-        row["iou"] = indicator_iou(full, pres.eta, gt_region(full, vm, rings=rings))
-        sym = None if gts_sym is None else gts_sym[i]
-        if sym is not None:
-            e_sym, used = symmetry_aware(ev, pres.p2p, vm, _vertex_map(sym))
-            row["symmetric_mean_geodesic_error"] = summarize_errors(e_sym)["mean_geodesic_error"]
-            row["symmetric_used_sym"] = bool(used)
-            all_sym.append(e_sym)
-        rows.append(row)
-        all_err.append(err)
-    pooled = summarize_errors(np.concatenate(all_err) if all_err else np.zeros(0))
-    ious = np.array([r["iou"] for r in rows], dtype=float)
-    out_all = {
-        k: pooled[k]
-        for k in (
-            "mean_geodesic_error",
-            "frac_below_0.05",
-            "frac_below_0.075",
-            "n_points",
-            "n_unmatched",
-            "curve",
-        )
-    }
-    out_all["mean_iou"] = float(np.nanmean(ious)) if np.isfinite(ious).any() else float("nan")
-    if all_sym and len(all_sym) == len(rows):
-        out_all["symmetric_mean_geodesic_error"] = summarize_errors(np.concatenate(all_sym))[
-            "mean_geodesic_error"
-        ]
-    return {"parts": rows, "all": out_all, "thresholds": THRESHOLDS.tolist()}
-
-
-# --------------------------------------------------------------------------------------------
 # Result arrays
 # --------------------------------------------------------------------------------------------
 
@@ -692,7 +560,7 @@ def export_result(
     gts : list of GroundTruth or (n_i,) int arrays, optional
         Ground truth per part (loaded indices); adds ``evaluation`` to ``report.json``.
     evaluation : dict, optional
-        A precomputed :func:`evaluate_result` (then ``gts`` is not re-evaluated).
+        A precomputed :func:`spfc_core.evaluate.evaluate_result` (then ``gts`` is not re-evaluated).
     report_extra : dict, optional
         Merged into ``report.json`` at the top level (e.g. ``command``, ``inputs``,
         ``timings`` entries of the caller, which are merged into ``timings``).
@@ -736,6 +604,8 @@ def export_result(
     if out.exists() and not out.is_dir():
         raise InputError(out, "exists and is not a folder")
     if gts is not None and evaluation is None:
+        from .evaluate import evaluate_result
+
         evaluation = evaluate_result(full, parts, result, gts, evaluator=evaluator)
 
     stems = part_file_stems(parts)

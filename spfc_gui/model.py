@@ -159,7 +159,7 @@ class ProblemModel(QObject):
     ) -> None:
         """Store a run's result and its evaluation (``None`` entries for parts without GT).
 
-        ``report`` is :func:`spfc_core.export.evaluate_result`, reused by the export.
+        ``report`` is :func:`spfc_core.evaluate.evaluate_result`, reused by the export.
         """
         self.result = result
         self.evaluation = list(evaluation) or [None] * len(self._parts)

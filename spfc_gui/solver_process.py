@@ -97,7 +97,7 @@ class PartEvaluation:
     errors : (n_part,) float64 ndarray
         Geodesic error per part vertex (``nan`` not evaluated, ``inf`` unmatched).
     summary : dict
-        The part's row of :func:`spfc_core.export.evaluate_result` (``mean_geodesic_error``,
+        The part's row of :func:`spfc_core.evaluate.evaluate_result` (``mean_geodesic_error``,
         ``frac_below_0.05``, ``frac_below_0.075``, ``curve``...).
     gt_mask : (n_full,) bool ndarray
         Ground-truth region on the full shape.
@@ -124,7 +124,7 @@ class RunOutput:
     thresholds : (t,) ndarray or None
         Thresholds of the cumulative curves.
     report : dict or None
-        :func:`spfc_core.export.evaluate_result` (what ``report.json`` records); passed on to
+        :func:`spfc_core.evaluate.evaluate_result` (what ``report.json`` records); passed on to
         the exporter so that it does not evaluate again.
     """
 
@@ -147,17 +147,17 @@ def evaluate_result(
     """Evaluate every part that has ground truth.
 
     Per-vertex errors come first (cancellable, they fill the evaluator's distance cache), then
-    :func:`spfc_core.export.evaluate_result` reuses the cached rows, so the table and
+    :func:`spfc_core.evaluate.evaluate_result` reuses the cached rows, so the table and
     ``report.json`` show the same numbers.
 
     Returns
     -------
     evaluation : list of PartEvaluation or None
     report : dict
-        :func:`spfc_core.export.evaluate_result`.
+        :func:`spfc_core.evaluate.evaluate_result`.
     """
     from spfc_core.evaluate import GeodesicEvaluator, gt_region
-    from spfc_core.export import evaluate_result as report_evaluation
+    from spfc_core.evaluate import evaluate_result as report_evaluation
 
     evaluator = GeodesicEvaluator(full)
     cancel_fn = as_cancel_fn(cancel) if cancel is not None else None

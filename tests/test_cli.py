@@ -116,6 +116,17 @@ def test_match_demo_report_agrees_with_map_files(demo_run, shared_evaluators):
         assert row["frac_below_0.075"] == pytest.approx(s["frac_below_0.075"])
         iou = indicator_iou(full, eta[i], gt_region(full, gt))
         assert row["iou"] == pytest.approx(iou, abs=1e-9)
+    # both problem means, labelled: pooled over points and mean over parts
+    al, over = report["evaluation"]["all"], report["evaluation"]["mean_over_parts"]
+    n_points = sum(r["n_points"] for r in rows)
+    assert al["label"] == f"pooled over all {n_points} part points"
+    pooled = sum(r["mean_geodesic_error"] * r["n_points"] for r in rows) / n_points
+    assert al["mean_geodesic_error"] == pytest.approx(pooled, rel=1e-12)
+    assert over["label"] == "mean over parts" and over["n_parts"] == len(rows)
+    assert over["mean_geodesic_error"] == pytest.approx(
+        np.mean([r["mean_geodesic_error"] for r in rows]), rel=1e-12
+    )
+    assert over["iou"] == pytest.approx(np.mean([r["iou"] for r in rows]), rel=1e-12)
 
 
 def test_demo_command_prints_summary(shared_evaluators, tmp_path, capsys):
@@ -125,6 +136,9 @@ def test_demo_command_prints_summary(shared_evaluators, tmp_path, capsys):
     for name in ("part_1", "part_2", "part_3"):
         assert f"{name}: mean geodesic error" in text
     assert "IoU" in text and "match" in text
+    summary = next(line for line in text.splitlines() if "all parts:" in line)
+    assert "(pooled over all " in summary and " part points)" in summary
+    assert "(mean over parts)" in summary
 
 
 @pytest.fixture

@@ -446,3 +446,34 @@ def test_shrec_cat_nonmanifold_random_and_identity() -> None:
     # a random map on a unit-area animal: mean around 0.6 (peer baseline "random map ≈ 62")
     assert 0.4 < s["mean_geodesic_error"] < 0.8
     assert s["n_points"] == 150 and s["frac_below_0.05"] < 0.05
+
+
+def test_summarize_parts_pooled_and_mean_over_parts():
+    small = np.array([0.1, 0.3])  # mean 0.2
+    large = np.array([0.0, 0.0, 0.0, 0.04, np.nan, np.inf])  # inf counts as UNMATCHED_ERROR
+    out = ev.summarize_parts([small, None, large], ious=[0.5, None, 0.9])
+    assert out["parts"][1] is None
+    mean_large = (0.04 + UNMATCHED_ERROR) / 5
+    assert out["parts"][2]["mean_geodesic_error"] == pytest.approx(mean_large)
+    pooled = out["pooled"]
+    assert pooled["n_points"] == 7 and pooled["n_unmatched"] == 1
+    assert pooled["label"] == "pooled over all 7 part points"
+    assert pooled["mean_geodesic_error"] == pytest.approx((0.4 + 0.04 + UNMATCHED_ERROR) / 7)
+    over = out["mean_over_parts"]
+    assert over["label"] == "mean over parts" and over["n_parts"] == 2
+    assert over["mean_geodesic_error"] == pytest.approx((0.2 + mean_large) / 2)
+    assert over["iou"] == pytest.approx(0.7)
+    assert over["frac_below_0.05"] == pytest.approx((0.0 + 4 / 5) / 2)
+    np.testing.assert_allclose(
+        over["curve"],
+        (np.array(cumulative_curve(small)) + np.array(cumulative_curve(large))) / 2,
+    )
+
+
+def test_summarize_parts_without_ground_truth_and_bad_lengths():
+    out = ev.summarize_parts([None, None])
+    assert out["pooled"]["n_points"] == 0 and np.isnan(out["pooled"]["mean_geodesic_error"])
+    assert out["mean_over_parts"]["n_parts"] == 0
+    assert np.isnan(out["mean_over_parts"]["mean_geodesic_error"])
+    with pytest.raises(InputError, match="2 IoUs for 1 parts"):
+        ev.summarize_parts([np.zeros(3)], ious=[0.1, 0.2])

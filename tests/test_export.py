@@ -15,8 +15,8 @@ from spfc_core import export as ex
 from spfc_core.config import MatchConfig
 from spfc_core.datasets import load_ground_truth, read_map
 from spfc_core.errors import InputError
+from spfc_core.evaluate import evaluate_result
 from spfc_core.export import (
-    evaluate_result,
     export_result,
     read_result,
     read_segmentation_ply,
