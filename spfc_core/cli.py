@@ -4,7 +4,11 @@ Subcommands: ``info``, ``match``, ``demo``, ``make-multipart``, ``bench``.
 
 Exit codes: 0 success, 1 some benchmark problems failed (``bench``; the others are stored),
 2 bad input (the message names the file and the problem), 130 Ctrl-C (``match`` then leaves no
-output files; ``bench`` keeps the problems that finished).
+output files and an earlier run in the folder as it was; ``bench`` keeps the problems that
+finished).
+
+``match`` and ``demo -o`` write one run per folder: a new or empty one, or with ``--overwrite``
+an earlier run's folder, which is replaced as a whole once the new run is complete.
 """
 
 from __future__ import annotations
@@ -123,6 +127,10 @@ def _config_from_args(args: argparse.Namespace):
         cfg.refine.method = args.refine
     if getattr(args, "seed", None) is not None:
         cfg.solver.seed = int(args.seed)
+    if getattr(args, "k", None) is not None:
+        if args.k < 1:
+            raise InputError("--k", f"must be a positive number of eigenpairs, got {args.k}")
+        cfg.solver.k = int(args.k)
     return cfg
 
 
@@ -170,11 +178,12 @@ def _cmd_match(args: argparse.Namespace) -> int:
 
     from .datasets import load_ground_truth
     from .evaluate import evaluate_result
-    from .export import export_result
+    from .export import check_output_folder, export_result
     from .mesh import load_mesh
     from .pipeline import check_problem
 
     t0 = time.perf_counter()
+    check_output_folder(args.output, args.overwrite)  # before any work, and again at the end
     cfg = _config_from_args(args)
     full = load_mesh(args.full)
     parts = [load_mesh(p) for p in args.parts]
@@ -187,7 +196,7 @@ def _cmd_match(args: argparse.Namespace) -> int:
                 "parts; give one per part, in the same order",
             )
         gts = [load_ground_truth(g, full, part) for g, part in zip(args.gt, parts, strict=True)]
-    check_problem(full, parts)
+    check_problem(full, parts, cfg)
     t1 = time.perf_counter()
     result = _run_match(full, parts, cfg, args.quiet)
     t2 = time.perf_counter()
@@ -204,7 +213,13 @@ def _cmd_match(args: argparse.Namespace) -> int:
         "timings": {"load": t1 - t0, "match": t2 - t1, "evaluate": t3 - t2},
     }
     files = export_result(
-        args.output, full, parts, result, evaluation=evaluation, report_extra=extra
+        args.output,
+        full,
+        parts,
+        result,
+        evaluation=evaluation,
+        report_extra=extra,
+        overwrite=args.overwrite,
     )
     if not args.quiet:
         print(
@@ -219,9 +234,11 @@ def _cmd_match(args: argparse.Namespace) -> int:
 def _cmd_demo(args: argparse.Namespace) -> int:
     from .demo import load_demo
     from .evaluate import evaluate_result
-    from .export import export_result
+    from .export import check_output_folder, export_result
 
     t0 = time.perf_counter()
+    if args.output:
+        check_output_folder(args.output, args.overwrite)
     problem = load_demo()
     cfg = _config_from_args(args)
     print(
@@ -246,6 +263,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
                 "command": "spfc demo",
                 "timings": {"load": t1 - t0, "match": t2 - t1, "evaluate": t3 - t2},
             },
+            overwrite=args.overwrite,
         )
         print(f"  wrote {files['report'].parent}")
     return EXIT_OK
@@ -355,69 +373,178 @@ def _write_off(path: Path, vertices: np.ndarray, faces: np.ndarray) -> None:
     atomic_write_text(path, "\n".join(lines) + "\n")
 
 
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows ``(default: X)`` after every option with a default worth showing.
+
+    ``None`` (meaning "from the config" or "not set", said in the help text) and ``False`` of
+    flags are not shown.
+    """
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if "%(default)" in text or action.default in (None, False, argparse.SUPPRESS):
+            return text
+        if action.option_strings or action.nargs in (argparse.OPTIONAL, argparse.ZERO_OR_MORE):
+            return text + " (default: %(default)s)"
+        return text
+
+
+def _add_run_options(p: argparse.ArgumentParser, refine_choices: tuple[str, ...]) -> None:
+    from .config import MatchConfig
+
+    defaults = MatchConfig()
+    p.add_argument(
+        "--config",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="MatchConfig as TOML or JSON (default: the built-in defaults)",
+    )
+    p.add_argument(
+        "--refine",
+        choices=refine_choices,
+        default=None,
+        help="refinement after the solver; overrides the config key refine.method "
+        f"(default: the config's, {defaults.refine.method})",
+    )
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=None,
+        help="random seed of the solver; overrides the config key solver.seed "
+        f"(default: the config's, {defaults.solver.seed})",
+    )
+    p.add_argument(
+        "--k",
+        type=int,
+        default=None,
+        metavar="N",
+        help="number of Laplacian eigenpairs per shape; overrides the config key solver.k "
+        f"(default: the config's, {defaults.solver.k}); every shape needs at least N + 2 "
+        "vertices",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="spfc", description="SPFC multi-part shape matching")
+    parser = argparse.ArgumentParser(
+        prog="spfc", description="SPFC multi-part shape matching", formatter_class=_HelpFormatter
+    )
     parser.add_argument("--version", action="version", version=f"spfc {__version__}")
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
-    sub = parser.add_subparsers(dest="command", required=True)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    p = sub.add_parser("info", help="validate meshes and print their statistics")
-    p.add_argument("meshes", nargs="+", type=Path)
-    p.add_argument("-k", type=int, default=0, help="also time k Neumann eigenpairs")
+    def add(name: str, help_text: str) -> argparse.ArgumentParser:
+        return sub.add_parser(
+            name, help=help_text, description=help_text, formatter_class=_HelpFormatter
+        )
+
+    p = add("info", "validate meshes and print their statistics")
+    p.add_argument("meshes", nargs="+", type=Path, help="mesh files (OFF/PLY/OBJ/STL, or .gz)")
+    p.add_argument(
+        "-k", type=int, default=0, help="also time k Neumann eigenpairs (0: do not compute them)"
+    )
     p.set_defaults(func=_cmd_info)
 
     refine_choices = ("regzoomout", "zoomout", "icp", "none")
 
-    p = sub.add_parser("match", help="match parts to a full shape and write correspondences")
+    p = add("match", "match parts to a full shape and write correspondences")
     p.add_argument("full", type=Path, help="full shape (OFF/PLY/OBJ/STL, optionally .gz)")
-    p.add_argument("parts", nargs="+", type=Path, help="part meshes")
-    p.add_argument("-o", "--output", required=True, type=Path, help="output folder")
+    p.add_argument("parts", nargs="+", type=Path, help="part meshes, open pieces of the full shape")
+    p.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        type=Path,
+        help="output folder: must be empty or not exist, unless --overwrite",
+    )
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace an existing output folder as a whole (the old one stays until the new "
+        "run is complete)",
+    )
     p.add_argument(
         "--gt",
         nargs="+",
         type=Path,
         default=None,
         metavar="FILE",
-        help="ground truth per part (.map / .baryc_gt[.gz]), in part order",
+        help="ground truth per part (.map / .baryc_gt[.gz]), in part order (default: none, "
+        "no evaluation)",
     )
-    p.add_argument("--config", type=Path, default=None, help="MatchConfig as TOML or JSON")
-    p.add_argument("--refine", choices=refine_choices, default=None)
-    p.add_argument("--seed", type=int, default=None)
+    _add_run_options(p, refine_choices)
     p.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     p.set_defaults(func=_cmd_match)
 
-    p = sub.add_parser("demo", help="match the bundled demo headless and print its accuracy")
-    p.add_argument("--config", type=Path, default=None)
-    p.add_argument("--refine", choices=refine_choices, default=None)
-    p.add_argument("--seed", type=int, default=None)
-    p.add_argument("-o", "--output", type=Path, default=None, help="also export the result")
-    p.add_argument("-q", "--quiet", action="store_true")
+    p = add("demo", "match the bundled demo headless and print its accuracy")
+    _add_run_options(p, refine_choices)
+    p.add_argument(
+        "-o",
+        "--output",
+        type=Path,
+        default=None,
+        help="also export the result into this folder (default: no export)",
+    )
+    p.add_argument(
+        "--overwrite", action="store_true", help="replace an existing output folder as a whole"
+    )
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_demo)
 
     from .bench import METHODS, PROTOCOLS
 
-    p = sub.add_parser("bench", help="run a benchmark protocol (resumable, parallel)")
-    p.add_argument("protocol", choices=PROTOCOLS)
+    p = add("bench", "run a benchmark protocol (resumable, parallel)")
+    p.add_argument("protocol", choices=PROTOCOLS, help="benchmark protocol")
     p.add_argument(
         "--root",
         type=Path,
         default=None,
         help="dataset folder (default: $SPFC_DATA) or, for pairs, the CSV file",
     )
-    p.add_argument("-o", "--output", required=True, type=Path)
-    p.add_argument("--subset", choices=("cuts", "holes"), default="cuts")
-    p.add_argument("--classes", nargs="+", default=None, help="SHREC'16 classes")
-    p.add_argument("--limit", type=int, default=None, help="first N problems only")
     p.add_argument(
-        "--per-class", type=int, default=None, help="at most N SHREC'16 partials per class"
+        "-o",
+        "--output",
+        required=True,
+        type=Path,
+        help="results folder (summary.json, curve.png, one row per problem); a rerun into the "
+        "same folder resumes",
+    )
+    p.add_argument("--subset", choices=("cuts", "holes"), default="cuts", help="SHREC'16 subset")
+    p.add_argument(
+        "--classes", nargs="+", default=None, help="SHREC'16 classes (default: all classes)"
+    )
+    p.add_argument(
+        "--limit", type=int, default=None, help="first N problems only (default: all problems)"
+    )
+    p.add_argument(
+        "--per-class",
+        type=int,
+        default=None,
+        help="at most N SHREC'16 partials per class (default: all)",
     )
     p.add_argument("--parts", type=int, default=3, help="pieces per multi-part problem")
     p.add_argument("--split-seed", type=int, default=0, help="seed of the multi-part split")
     p.add_argument("--holes", type=int, default=0, help="holes per piece (multi-part)")
-    p.add_argument("--method", choices=METHODS, default="spfc")
-    p.add_argument("--refine", choices=refine_choices, default=None)
-    p.add_argument("--config", type=Path, default=None)
-    p.add_argument("--seed", type=int, default=None, help="solver seed")
+    p.add_argument("--method", choices=METHODS, default="spfc", help="method to benchmark")
+    p.add_argument(
+        "--refine",
+        choices=refine_choices,
+        default=None,
+        help="refinement; overrides the config key refine.method (default: the config's)",
+    )
+    p.add_argument(
+        "--config",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="MatchConfig as TOML or JSON (default: the built-in defaults)",
+    )
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=None,
+        help="solver seed; overrides the config key solver.seed (default: the config's)",
+    )
     p.add_argument("--jobs", type=int, default=1, help="worker processes")
     p.add_argument(
         "--compare",
@@ -425,20 +552,26 @@ def build_parser() -> argparse.ArgumentParser:
         type=Path,
         default=None,
         metavar="SUMMARY",
-        help="other summary.json files to draw in curve.png",
+        help="other summary.json files to draw in curve.png (default: none)",
     )
-    p.add_argument("-q", "--quiet", action="store_true")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_bench)
 
-    p = sub.add_parser("make-multipart", help="cut a shape with ground truth into parts")
-    p.add_argument("shape", type=Path)
-    p.add_argument("--gt", required=True, type=Path, help="ground truth SHAPE -> FULL")
-    p.add_argument("--full", required=True, type=Path)
-    p.add_argument("--parts", type=int, default=3)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--drop-piece", type=int, default=None)
-    p.add_argument("--holes", type=int, default=0)
-    p.add_argument("-o", "--output", required=True)
+    p = add("make-multipart", "cut a shape with ground truth into parts")
+    p.add_argument("shape", type=Path, help="mesh to cut into pieces")
+    p.add_argument("--gt", required=True, type=Path, help="ground truth SHAPE -> FULL (.map)")
+    p.add_argument("--full", required=True, type=Path, help="full shape the ground truth maps to")
+    p.add_argument("--parts", type=int, default=3, help="number of pieces")
+    p.add_argument("--seed", type=int, default=0, help="seed of the random cut")
+    p.add_argument(
+        "--drop-piece",
+        type=int,
+        default=None,
+        help="leave out piece N (0-based index) so that the parts do not cover the shape "
+        "(default: keep every piece)",
+    )
+    p.add_argument("--holes", type=int, default=0, help="holes cut into each piece")
+    p.add_argument("-o", "--output", required=True, help="folder for part_<i>.off and part_<i>.map")
     p.set_defaults(func=_cmd_make_multipart)
     return parser
 

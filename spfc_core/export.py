@@ -8,9 +8,11 @@ Files written into ``outdir``
 ``<part>.map``
     One line per vertex of the part's **file**: the 0-based index of the matched vertex in the
     full shape's **file** (``full.to_file_index``), ``-1`` = no match (also for file vertices
-    the loader removed). Readable by :func:`spfc_core.datasets.read_map` and
+    the loader removed; every file vertex of a merged group of coincident vertices gets the
+    group's match, and a merged full vertex is written as its lowest file index). Readable by
+    :func:`spfc_core.datasets.read_map` and
     :func:`spfc_core.datasets.load_ground_truth`. ``<part>`` is the part's name (its file name
-    without mesh suffixes), made unique.
+    without mesh suffixes, Unicode and spaces kept; see :func:`part_file_stems`), made unique.
 ``result.npz``
     Arrays in the loaded shapes' indices (see :func:`read_result`): ``part_names`` (m,),
     ``p2p_<i>`` / ``p2p_solver_<i>`` (n_i,) int64, ``C_<i>`` (k, k), ``Q_<i>`` (k, r_i),
@@ -27,12 +29,22 @@ Files written into ``outdir``
     ``parts`` (name, vertices, file) and, when ground truth is given, ``evaluation``
     (:func:`spfc_core.evaluate.evaluate_result`). Non-finite numbers are written as ``null``.
 
+Output folder
+-------------
+An output folder holds exactly one run. :func:`export_result` writes into a new or empty
+folder; a folder that holds an earlier spfc run (its ``report.json`` and only files a run
+writes) is replaced **as a whole** with ``overwrite=True`` (``spfc match --overwrite``), and
+refused otherwise; a folder holding anything else is always refused, so no other file is ever
+lost (see :func:`check_output_folder`).
+
 Atomicity
 ---------
-Every file is first written into a temporary folder next to ``outdir`` and moved into place
-with :func:`os.replace` only after all files were written. If anything fails (an exception, a
-full disk, Ctrl-C), files already in ``outdir`` are left exactly as they were: a failed export
-never replaces a good file with half a file, and never leaves a partial set of new files.
+Every file is first written into a temporary folder next to ``outdir``; only when all files
+are written does that folder take the place of ``outdir``, by renames (the old folder is moved
+aside, the new one moved in, then the old one deleted). If anything fails before (an
+exception, a full disk, Ctrl-C), ``outdir`` is left exactly as it was and the temporary folder
+is removed: a failed export never leaves half a file, a partial set of new files, or new files
+mixed with an earlier run's.
 """
 
 from __future__ import annotations
@@ -46,6 +58,8 @@ import shutil
 import struct
 import sys
 import tempfile
+import unicodedata
+import uuid
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -54,7 +68,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import InputError, MeshError
-from .fileio import atomic_write_bytes, atomic_write_path  # noqa: F401 (re-exported)
+from .fileio import _umask, atomic_write_bytes, atomic_write_path  # noqa: F401 (re-exported)
 
 if TYPE_CHECKING:
     from .datasets import GroundTruth
@@ -66,11 +80,14 @@ __all__ = [
     "DEFAULT_PALETTE",
     "atomic_write_bytes",
     "atomic_write_json",
+    "check_output_folder",
     "export_result",
+    "holds_run",
     "label_colors",
     "part_file_stems",
     "read_result",
     "read_segmentation_ply",
+    "safe_file_stem",
     "package_versions",
     "write_map_file_indices",
     "write_segmentation_ply",
@@ -119,7 +136,7 @@ def _jsonable(obj: Any) -> Any:
 
 def atomic_write_json(path: str | Path, obj: Any) -> None:
     """Write ``obj`` as indented, strict JSON (NaN/inf → ``null``) atomically."""
-    text = json.dumps(_jsonable(obj), indent=2, allow_nan=False) + "\n"
+    text = json.dumps(_jsonable(obj), indent=2, allow_nan=False, ensure_ascii=False) + "\n"
     atomic_write_bytes(path, text.encode("utf-8"))
 
 
@@ -144,25 +161,52 @@ def package_versions() -> dict[str, str]:
     return out
 
 
-def _safe_stem(name: str) -> str:
-    s = re.sub(r"[^A-Za-z0-9._+-]+", "_", str(name)).strip("._")
-    return s or "part"
+#: Characters that no file name may hold on Linux, macOS or Windows: path separators, NUL and
+#: the other control characters, and Windows' reserved ``<>:"|?*``.
+_INVALID_FILENAME_CHARS = re.compile(r'[\x00-\x1f\x7f/\\<>:"|?*]+')
+
+#: Names Windows reserves for devices, with any extension.
+_WINDOWS_RESERVED = {"CON", "PRN", "AUX", "NUL"} | {
+    f"{d}{i}" for d in ("COM", "LPT") for i in range(1, 10)
+}
+
+#: Longest stem in UTF-8 bytes: file names are limited to 255 bytes, and ``_<k>.map`` follows.
+_MAX_STEM_BYTES = 200
+
+
+def safe_file_stem(name: str, fallback: str = "part") -> str:
+    """A file stem for ``name`` that is valid on every common file system.
+
+    Only what no file name may hold is replaced by ``_`` (path separators, NUL, control
+    characters, Windows' ``<>:"|?*``); Unicode letters, spaces and punctuation are kept
+    (NFC-normalised). Leading and trailing dots and spaces are removed, Windows device names get
+    a ``_`` appended, and the stem is cut to 200 UTF-8 bytes. ``fallback`` when nothing is left.
+    """
+    s = unicodedata.normalize("NFC", str(name))
+    s = _INVALID_FILENAME_CHARS.sub("_", s).strip(" .")
+    if s.split(".", 1)[0].upper() in _WINDOWS_RESERVED:
+        s += "_"
+    raw = s.encode("utf-8")
+    if len(raw) > _MAX_STEM_BYTES:
+        s = raw[:_MAX_STEM_BYTES].decode("utf-8", errors="ignore").rstrip(" .")
+    return s or fallback
 
 
 def part_file_stems(parts: Sequence[Shape]) -> list[str]:
-    """File stems used for the parts' ``.map`` files: their names, sanitised and unique.
+    """File stems used for the parts' ``.map`` files: their names, made safe and unique.
 
-    ``result``, ``report`` and ``segmentation`` are avoided (they name the other outputs);
-    repeated names get ``_2``, ``_3``, ... appended.
+    Names keep Unicode and spaces (:func:`safe_file_stem`). ``result``, ``report`` and
+    ``segmentation`` are avoided (they name the other outputs); repeated names (compared
+    case-insensitively, as on macOS and Windows) get ``_2``, ``_3``, ... appended.
     """
     used = {"result", "report", "segmentation"}
     out = []
     for p in parts:
-        base = _safe_stem(p.name)
+        base = safe_file_stem(p.name)
         stem, k = base, 2
-        while stem.lower() in used:
+        while stem.casefold() in used:
             stem, k = f"{base}_{k}", k + 1
-        used.add(stem.lower())
+        used.add(stem.casefold())
         out.append(stem)
     return out
 
@@ -185,8 +229,11 @@ def map_in_file_indices(full: Shape, part: Shape, p2p: NDArray) -> NDArray[np.in
     Returns
     -------
     (n_file_part,) int64 ndarray
-        ``full.to_file_index(p2p)`` placed at ``part.vertex_ids``; ``-1`` on rows of file
-        vertices the loader removed.
+        Row ``r`` holds ``full.to_file_index(p2p)`` of the part vertex that file vertex ``r``
+        became (``part.file_to_vertex``): every file vertex of a merged group gets its group's
+        match; ``-1`` on rows of file vertices the loader removed. The full shape's indices
+        are file indices; a merged full vertex is written as its representative (its lowest
+        file index).
     """
     p2p = np.asarray(p2p, dtype=np.int64)
     if p2p.shape != (part.n_vertices,):
@@ -196,7 +243,9 @@ def map_in_file_indices(full: Shape, part: Shape, p2p: NDArray) -> NDArray[np.in
             f"({part.n_vertices},) for part {part.name!r}",
         )
     out = -np.ones(_file_rows(part), dtype=np.int64)
-    out[part.vertex_ids] = full.to_file_index(p2p)
+    table = part.file_to_vertex[: len(out)]
+    rows = np.flatnonzero(table >= 0)
+    out[rows] = full.to_file_index(p2p)[table[rows]]
     return out
 
 
@@ -544,14 +593,15 @@ def export_result(
     report_extra: dict[str, Any] | None = None,
     colors: NDArray | None = None,
     evaluator: GeodesicEvaluator | None = None,
+    overwrite: bool = False,
 ) -> dict[str, Path]:
     """Write the correspondence files of one match into ``outdir`` (see the module docstring).
 
     Parameters
     ----------
     outdir : str or Path
-        Output folder; created (with its parents) when missing. Existing files of the same
-        names are replaced, others are left alone.
+        Output folder: new (created with its parents) or empty, or, with ``overwrite``, an
+        earlier run's folder, which is replaced as a whole (:func:`check_output_folder`).
     full : Shape
         The full shape the result was computed on (file units, as loaded).
     parts : list of Shape
@@ -569,6 +619,8 @@ def export_result(
         (see :func:`write_segmentation_ply`).
     evaluator : GeodesicEvaluator, optional
         Reused for the evaluation.
+    overwrite : bool
+        Replace a folder that holds an earlier spfc run.
 
     Returns
     -------
@@ -579,8 +631,9 @@ def export_result(
     Raises
     ------
     InputError
-        Mismatched inputs (number of parts, map lengths) or an unwritable folder; nothing in
-        ``outdir`` has changed then. Other exceptions (including ``KeyboardInterrupt``) also
+        Mismatched inputs (number of parts, map lengths), a folder that is not empty (and not
+        an earlier run with ``overwrite``) or an unwritable folder; nothing in ``outdir`` has
+        changed then. Other exceptions (including ``KeyboardInterrupt``) also
         leave ``outdir`` as it was.
     """
     out = Path(outdir)
@@ -601,8 +654,7 @@ def export_result(
             f"result labels have shape {np.shape(result.labels)} "
             f"but the full shape has {full.n_vertices} vertices",
         )
-    if out.exists() and not out.is_dir():
-        raise InputError(out, "exists and is not a folder")
+    check_output_folder(out, overwrite)
     if gts is not None and evaluation is None:
         from .evaluate import evaluate_result
 
@@ -635,41 +687,30 @@ def export_result(
     if evaluation is not None:
         report["evaluation"] = evaluation
 
-    created_out = not out.exists()
+    created = _missing_parents(out)
     try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(out, f"cannot create folder ({exc.strerror or exc})") from None
-    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
         staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.export.", dir=out.parent))
+        os.chmod(staging, 0o777 & ~_umask())  # mkdtemp makes 0700; a plain mkdir would not
     except OSError as exc:
-        raise InputError(out, f"cannot write next to the output folder ({exc})") from None
+        _remove_empty(created)
+        raise InputError(out, f"cannot write the output folder ({exc.strerror or exc})") from None
 
-    final: dict[str, Path] = {}
-    names: list[str] = []
     try:
         for part, pr, stem in zip(parts, result.parts, stems, strict=True):
-            name = f"{stem}.map"
-            write_map_file_indices(staging / name, full, part, pr.p2p)
-            names.append(name)
+            write_map_file_indices(staging / f"{stem}.map", full, part, pr.p2p)
         arrays = _result_arrays(full, parts, result)
         atomic_write_bytes(staging / "result.npz", lambda fh: np.savez_compressed(fh, **arrays))
-        names.append("result.npz")
         write_segmentation_ply(staging / "segmentation.ply", full, result.labels, colors)
-        names.append("segmentation.ply")
         atomic_write_json(staging / "report.json", report)
-        names.append("report.json")
-        _commit(staging, out, names)
+        check_output_folder(out, overwrite)  # it may have changed while we wrote
+        _swap_in(staging, out)
     except BaseException:
-        if created_out:
-            try:
-                out.rmdir()
-            except OSError:
-                pass
-        raise
-    finally:
         shutil.rmtree(staging, ignore_errors=True)
+        _remove_empty(created)
+        raise
 
+    final: dict[str, Path] = {}
     for i, stem in enumerate(stems, start=1):
         final[f"map_{i}"] = out / f"{stem}.map"
     final["result"] = out / "result.npz"
@@ -678,29 +719,111 @@ def export_result(
     return final
 
 
-def _commit(staging: Path, out: Path, names: list[str]) -> None:
-    """Move staged files into ``out``; on any failure restore what was there before."""
-    backup = staging / ".backup"
-    backup.mkdir()
-    moved: list[str] = []
-    saved: list[str] = []
+# --------------------------------------------------------------------------------------------
+# The output folder
+# --------------------------------------------------------------------------------------------
+
+#: Names of the files a run writes besides the ``<part>.map`` files.
+RUN_FILES = ("result.npz", "segmentation.ply", "report.json")
+
+
+def _is_run_file(name: str) -> bool:
+    return name in RUN_FILES or (name.endswith(".map") and not name.startswith("."))
+
+
+def holds_run(folder: str | Path) -> bool:
+    """True when ``folder`` holds an spfc run and nothing else.
+
+    That is a ``report.json`` written by :func:`export_result` (it has ``spfc_report``) and
+    otherwise only files a run writes (``*.map``, ``result.npz``, ``segmentation.ply``).
+    """
+    d = Path(folder)
     try:
-        for name in names:
-            if (out / name).exists():
-                os.replace(out / name, backup / name)
-                saved.append(name)
-        for name in names:
-            os.replace(staging / name, out / name)
-            moved.append(name)
+        entries = list(d.iterdir())
+        report = json.loads((d / "report.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+    if not isinstance(report, dict) or "spfc_report" not in report:
+        return False
+    return all(e.is_file() and not e.is_symlink() and _is_run_file(e.name) for e in entries)
+
+
+def check_output_folder(outdir: str | Path, overwrite: bool = False) -> None:
+    """Raise :class:`InputError` unless ``outdir`` can take a new run.
+
+    A missing or empty folder is fine. A folder holding an earlier run (:func:`holds_run`) is
+    fine with ``overwrite`` (it will be replaced as a whole) and refused without. Any other
+    content is refused even with ``overwrite``: replacing the folder would delete files that
+    no run wrote.
+    """
+    out = Path(outdir)
+    if not out.exists() and not out.is_symlink():
+        return
+    if not out.is_dir() or out.is_symlink():
+        raise InputError(out, "exists and is not a folder; give a new or empty folder")
+    try:
+        entries = sorted(e.name for e in out.iterdir())
+    except OSError as exc:
+        raise InputError(out, f"cannot read the output folder ({exc.strerror or exc})") from None
+    if not entries:
+        return
+    if holds_run(out):
+        if overwrite:
+            return
+        raise InputError(
+            out,
+            f"holds an earlier spfc run ({len(entries)} files: {_list(entries)}); give a new "
+            "or empty folder, or --overwrite (overwrite=True) to replace that run as a whole",
+        )
+    others = [e for e in entries if not _is_run_file(e)] or entries
+    raise InputError(
+        out,
+        f"is not empty and is not an spfc run folder (it holds {_list(others)}); give a new or "
+        "empty folder (--overwrite replaces only an earlier spfc run, never other files)",
+    )
+
+
+def _list(names: list[str], n: int = 3) -> str:
+    shown = ", ".join(names[:n])
+    return shown + (f" and {len(names) - n} more" if len(names) > n else "")
+
+
+def _swap_in(staging: Path, out: Path) -> None:
+    """Put the complete folder ``staging`` in the place of ``out``, by renames.
+
+    The old ``out`` is moved aside first and moved back if the second rename fails or is
+    interrupted, so ``out`` is always either the old or the new folder, never a mix.
+    """
+    if not out.exists():
+        os.rename(staging, out)
+        return
+    aside = out.parent / f".{out.name}.old.{uuid.uuid4().hex[:12]}"
+    os.rename(out, aside)
+    try:
+        os.rename(staging, out)
     except BaseException:
-        for name in moved:
-            try:
-                os.unlink(out / name)
-            except OSError:
-                pass
-        for name in saved:
-            try:
-                os.replace(backup / name, out / name)
-            except OSError:
-                pass
+        os.rename(aside, out)
         raise
+    try:
+        shutil.rmtree(aside)
+    except BaseException:
+        shutil.rmtree(aside, ignore_errors=True)
+        raise
+
+
+def _missing_parents(out: Path) -> list[Path]:
+    """Parents of ``out`` that do not exist yet, deepest first."""
+    missing = []
+    for parent in out.absolute().parents:
+        if parent.exists():
+            break
+        missing.append(parent)
+    return missing
+
+
+def _remove_empty(folders: list[Path]) -> None:
+    for folder in folders:
+        try:
+            folder.rmdir()
+        except OSError:
+            break

@@ -2,11 +2,19 @@
 
 Conventions
 -----------
-* Vertex order is the file's order. The loader never merges or reorders vertices, except
-  (a) STL files, which store a triangle soup: identical corners are merged and numbered by
-  first occurrence, and (b) vertices that no valid face references, which are removed with a
-  :class:`MeshWarning`. ``Shape.vertex_ids`` records, for every kept vertex, its 0-based index in
-  the file, so maps can be written back in file indices (see :meth:`Shape.to_file_index`).
+* Vertex order is the file's order. The loader changes the vertex list in three cases only:
+  (a) STL files store a triangle soup: identical corners are merged and numbered by first
+  occurrence (these unique corners are an STL's "file vertices"); (b) coincident vertices of
+  any format, closer than :data:`MERGE_TOLERANCE` times the bounding-box diagonal (triangle
+  soups as many exporters write them, duplicated seam vertices), are merged into the one with
+  the lowest file index, with a :class:`MeshWarning`; (c) vertices that no valid face
+  references are removed with a :class:`MeshWarning`. ``Shape.vertex_ids`` records, for every
+  kept vertex, its file index (for a merged vertex: its representative, the lowest file index
+  of the group), and ``Shape.file_to_vertex`` the shape's vertex of every file vertex
+  (``-1`` = removed), so maps are read and written per file vertex
+  (:meth:`Shape.to_file_index`, :meth:`Shape.from_file_index`).
+* Polygons (faces with more than 3 vertices, in any format) are fan-triangulated with a
+  :class:`MeshWarning`.
 * Scale: a :class:`Shape` keeps the file's units. A matching problem normalises the full shape
   and all its parts by **one** factor, ``1 / sqrt(area(full))`` (see :func:`normalize_together`),
   never each part by its own area: partiality changes area, so a part normalised by its own area
@@ -36,6 +44,11 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 SUPPORTED_SUFFIXES = (".off", ".ply", ".obj", ".stl")
+
+#: Vertices closer than this fraction of the bounding-box diagonal (of the referenced
+#: vertices) are one vertex: 1e-6 is far below any edge of a usable mesh and far above the
+#: rounding of coordinates written with 6 significant digits or more.
+MERGE_TOLERANCE = 1e-6
 
 
 # --------------------------------------------------------------------------------------------
@@ -103,9 +116,11 @@ def load_mesh(path: str | Path, name: str | None = None) -> Shape:
     if not data.strip():
         raise MeshError(p, "file is empty")
     if ext == ".off":
-        verts, faces = _parse_off(data, p)
+        verts, faces = _parse_off(data, p)  # polygons are triangulated (and warned) later
     else:
-        verts, faces = _parse_with_trimesh(data, ext, p)
+        verts, faces, n_polygons = _parse_with_trimesh(data, ext, p)
+        if n_polygons:
+            _warn(str(p), f"triangulated {n_polygons} polygon faces (more than 3 vertices)")
     if name is None:
         name = p.name
         for _ in range(2):
@@ -191,7 +206,36 @@ def _parse_face_lines(flines: list[str], path: Path) -> list | NDArray:
     return faces
 
 
-def _parse_with_trimesh(data: bytes, ext: str, path: Path) -> tuple[FloatArray, NDArray]:
+def _count_polygons(loaded: object, data: bytes, ext: str) -> int:
+    """Faces with more than 3 vertices in an OBJ or PLY file (trimesh triangulates them)."""
+    if ext == ".obj":
+        n = 0
+        for line in data.decode("utf-8", errors="replace").splitlines():
+            toks = line.split()
+            if len(toks) > 4 and toks[0] == "f":
+                n += 1
+        return n
+    if ext == ".ply":
+        raw = getattr(loaded, "metadata", {}).get("_ply_raw", {}).get("face", {}).get("data", {})
+        lists = None
+        for key in ("vertex_indices", "vertex_index"):
+            if isinstance(raw, dict) and key in raw:
+                lists = raw[key]
+            elif isinstance(raw, np.ndarray) and raw.dtype.names and key in raw.dtype.names:
+                lists = raw[key]
+        if lists is None:
+            return 0
+        arr = np.asarray(lists, dtype=object) if not isinstance(lists, np.ndarray) else lists
+        if arr.dtype.names:  # binary lists of one length: (count, indices) records
+            return int((np.asarray(arr[arr.dtype.names[0]]) > 3).sum())
+        if arr.dtype == object:
+            return int(sum(len(f) > 3 for f in arr))
+        return int(len(arr)) if arr.ndim == 2 and arr.shape[1] > 3 else 0
+    return 0
+
+
+def _parse_with_trimesh(data: bytes, ext: str, path: Path) -> tuple[FloatArray, NDArray, int]:
+    """Vertices, triangles and the number of polygon faces trimesh triangulated."""
     import trimesh
 
     try:
@@ -217,7 +261,7 @@ def _parse_with_trimesh(data: bytes, ext: str, path: Path) -> tuple[FloatArray, 
         rank[order] = np.arange(len(order))
         verts = uniq[order]
         faces = rank[inverse.reshape(-1)].reshape(faces.shape)
-    return verts, faces
+    return verts, faces, _count_polygons(loaded, data, ext)
 
 
 # --------------------------------------------------------------------------------------------
@@ -232,9 +276,17 @@ def _warn(source: str, message: str) -> None:
 
 
 def validate_arrays(
-    vertices: NDArray, faces: NDArray | list, source: str = "<array>"
-) -> tuple[FloatArray, IntArray, IntArray]:
+    vertices: NDArray,
+    faces: NDArray | list,
+    source: str = "<array>",
+    merge_tolerance: float = MERGE_TOLERANCE,
+) -> tuple[FloatArray, IntArray, IntArray, IntArray]:
     """Check and clean raw mesh arrays.
+
+    Polygons are fan-triangulated, coincident vertices merged (``merge_tolerance`` times the
+    bounding-box diagonal of the referenced vertices; ``0`` merges none), zero-area and
+    duplicate faces dropped and unreferenced vertices removed, each with a
+    :class:`MeshWarning`.
 
     Returns
     -------
@@ -243,7 +295,9 @@ def validate_arrays(
     faces : (f, 3) int64 ndarray
         Valid triangles indexing the kept vertices.
     vertex_ids : (n,) int64 ndarray
-        Input index of every kept vertex.
+        Input index of every kept vertex (of a merged vertex: the lowest input index).
+    file_to_vertex : (n_input,) int64 ndarray
+        Kept vertex of every input vertex, ``-1`` for removed ones.
 
     Raises
     ------
@@ -270,6 +324,16 @@ def validate_arrays(
             f"{len(bad_f)} faces have vertex indices outside [0, {nv - 1}] "
             f"(first bad face {int(bad_f[0])}: {faces[bad_f[0]].tolist()})",
         )
+    representative = coincident_representatives(verts, faces, merge_tolerance)
+    n_merged = int((representative != np.arange(nv)).sum())
+    if n_merged:
+        faces = representative[faces]
+        _warn(
+            source,
+            f"merged {n_merged} coincident vertices into {nv - n_merged} (closer than "
+            f"{merge_tolerance:g} of the bounding-box diagonal; a triangle soup?); maps are "
+            "still read and written per file vertex",
+        )
     # Degenerate (repeated index or zero area) faces.
     rep = (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 0] == faces[:, 2])
     cross = np.cross(
@@ -292,22 +356,65 @@ def validate_arrays(
     if len(first) < len(faces):
         _warn(source, f"dropped {len(faces) - len(first)} duplicate faces")
         faces = faces[np.sort(first)]
-    # Unreferenced vertices.
+    # Unreferenced vertices (merged ones are not counted: they live on in their representative).
     used = np.zeros(nv, dtype=bool)
     used[faces.ravel()] = True
     vertex_ids = np.arange(nv, dtype=np.int64)
+    file_to_vertex = vertex_ids.copy()
     if not used.all():
-        _warn(
-            source,
-            f"removed {int((~used).sum())} vertices that no face references; "
-            "Shape.vertex_ids maps kept vertices to file indices",
-        )
+        n_unreferenced = int((~used[representative]).sum())
+        if n_unreferenced:
+            _warn(
+                source,
+                f"removed {n_unreferenced} vertices that no face references; "
+                "Shape.vertex_ids maps kept vertices to file indices",
+            )
         remap = -np.ones(nv, dtype=np.int64)
         remap[used] = np.arange(int(used.sum()))
         faces = remap[faces]
         verts = verts[used]
         vertex_ids = vertex_ids[used]
-    return verts, faces.astype(np.int64), vertex_ids
+        file_to_vertex = remap[representative]
+    return verts, faces.astype(np.int64), vertex_ids, file_to_vertex
+
+
+def coincident_representatives(
+    vertices: NDArray, faces: NDArray, tolerance: float = MERGE_TOLERANCE
+) -> IntArray:
+    """For every vertex, the lowest-index vertex it coincides with (itself when none).
+
+    Two vertices coincide when they are closer than ``tolerance`` times the bounding-box
+    diagonal of the vertices ``faces`` references; groups are closed transitively.
+
+    Returns
+    -------
+    (n,) int64 ndarray
+    """
+    n = len(vertices)
+    identity = np.arange(n, dtype=np.int64)
+    if tolerance <= 0 or n < 2:
+        return identity
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    referenced = np.unique(np.asarray(faces).ravel())
+    diag = float(np.linalg.norm(np.ptp(vertices[referenced], axis=0)))
+    radius = tolerance * diag
+    if radius > 0:
+        tree = cKDTree(vertices, balanced_tree=False, compact_nodes=False)  # faster to build
+        pairs = tree.query_pairs(radius, output_type="ndarray")
+    else:  # every referenced vertex at one point: only exact duplicates
+        _, inv = np.unique(vertices, axis=0, return_inverse=True)
+        order = np.argsort(inv.ravel(), kind="stable")
+        same = np.flatnonzero(np.diff(inv.ravel()[order]) == 0)
+        pairs = np.c_[order[same], order[same + 1]]
+    if len(pairs) == 0:
+        return identity
+    graph = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, labels = connected_components(graph, directed=False)
+    lowest = np.full(labels.max() + 1, n, dtype=np.int64)
+    np.minimum.at(lowest, labels, identity)
+    return lowest[labels]
 
 
 def _triangulate(faces: NDArray | list, source: str) -> IntArray:
@@ -420,7 +527,11 @@ class Shape:
     vertex_ids : (n,) int64 ndarray, optional
         File index of each vertex (identity unless unreferenced vertices were removed).
     n_source_vertices : int, optional
-        Number of vertices in the source file (≥ n when some were removed).
+        Number of vertices in the source file (≥ n when some were removed or merged).
+    file_to_vertex : (n_source_vertices,) int64 ndarray, optional
+        This shape's vertex of every file vertex (``-1`` = removed); several file vertices map
+        to one vertex where coincident vertices were merged. Default: the inverse of
+        ``vertex_ids``.
 
     Notes
     -----
@@ -438,6 +549,7 @@ class Shape:
     source: str = "<array>"
     vertex_ids: IntArray | None = None
     n_source_vertices: int | None = None
+    file_to_vertex: IntArray | None = field(default=None, repr=False)
     _eig_cache: dict = field(default_factory=dict, init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -448,7 +560,15 @@ class Shape:
             ids: NDArray = np.arange(len(vertices), dtype=np.int64)
         else:
             ids = self.vertex_ids
-        object.__setattr__(self, "vertex_ids", _frozen_array(ids, np.int64))
+        ids = _frozen_array(ids, np.int64)
+        object.__setattr__(self, "vertex_ids", ids)
+        if self.file_to_vertex is None:
+            n_file = max(int(ids.max(initial=-1)) + 1, int(self.n_source_vertices or 0))
+            inverse = -np.ones(n_file, dtype=np.int64)
+            inverse[ids] = np.arange(len(ids))
+        else:
+            inverse = self.file_to_vertex
+        object.__setattr__(self, "file_to_vertex", _frozen_array(inverse, np.int64))
 
     def __setstate__(self, state: dict) -> None:
         # Unpickled arrays come back writable: freeze them again.
@@ -470,9 +590,15 @@ class Shape:
         warn_topology: bool = True,
     ) -> Shape:
         """Validate raw arrays (see :func:`validate_arrays`) and build a Shape."""
-        verts, tris, ids = validate_arrays(vertices, faces, source)
+        verts, tris, ids, file_to_vertex = validate_arrays(vertices, faces, source)
         shape = cls(
-            verts, tris, name=name, source=source, vertex_ids=ids, n_source_vertices=len(vertices)
+            verts,
+            tris,
+            name=name,
+            source=source,
+            vertex_ids=ids,
+            n_source_vertices=len(file_to_vertex),
+            file_to_vertex=file_to_vertex,
         )
         if warn_topology:
             shape._warn_topology()
@@ -513,6 +639,7 @@ class Shape:
             self.source,
             self.vertex_ids,
             self.n_source_vertices,
+            self.file_to_vertex,
         )
         for attr in TOPOLOGY_CACHES:
             if attr in self.__dict__:
@@ -557,12 +684,14 @@ class Shape:
         return out.astype(np.int64)
 
     def from_file_index(self, idx: NDArray) -> IntArray:
-        """Map file vertex indices to this shape's indices (−1 for removed or −1 input)."""
+        """Map file vertex indices to this shape's indices (−1 for removed or −1 input).
+
+        Every file vertex of a merged group maps to the group's vertex.
+        """
         idx = np.asarray(idx, dtype=np.int64)
-        n_file = int(self.vertex_ids.max()) + 1
-        inv = -np.ones(max(n_file, int(idx.max(initial=-1)) + 1), dtype=np.int64)
-        inv[self.vertex_ids] = np.arange(self.n_vertices)
-        return np.where(idx >= 0, inv[np.clip(idx, 0, None)], -1).astype(np.int64)
+        table = self.file_to_vertex
+        inside = (idx >= 0) & (idx < len(table))
+        return np.where(inside, table[np.clip(idx, 0, max(len(table) - 1, 0))], -1).astype(np.int64)
 
     # ---- geometry ------------------------------------------------------------------------
 

@@ -93,8 +93,13 @@ class MatchResult:
         return np.vstack([self.eta_null[None]] + [p.eta[None] for p in self.parts])
 
 
-def check_problem(full: Shape, parts: list[Shape]) -> None:
-    """Validate a matching problem; raise :class:`InputError` naming the offending file."""
+def check_problem(full: Shape, parts: list[Shape], config: MatchConfig | None = None) -> None:
+    """Validate a matching problem; raise :class:`InputError` naming the offending file.
+
+    Checked before any solve: the shapes' types and areas, that every part is an open piece
+    (each of its components has a boundary: a closed surface cannot be part of another), and,
+    with ``config``, that every shape has enough vertices for the configured eigenpairs.
+    """
     if not isinstance(full, Shape):
         raise InputError("full", f"expected a Shape, got {type(full).__name__}")
     if not parts:
@@ -109,6 +114,7 @@ def check_problem(full: Shape, parts: list[Shape]) -> None:
                 f"{full.name!r} ({full.area:.4g}); is the full shape given first, and are both "
                 "in the same units?",
             )
+        _check_part_has_boundary(full, p)
     total = sum(p.area for p in parts)
     if total > 1.5 * full.area:
         raise InputError(
@@ -116,6 +122,65 @@ def check_problem(full: Shape, parts: list[Shape]) -> None:
             f"the parts' total area ({total:.4g}) exceeds the full shape's "
             f"({full.area:.4g}) by more than 50 %: parts must not overlap",
         )
+    if config is not None:
+        _check_sizes(full, parts, config)
+
+
+def _check_part_has_boundary(full: Shape, part: Shape) -> None:
+    open_components = np.unique(part.component_labels[part.boundary_vertices])
+    n_closed = part.n_components - len(open_components)
+    if n_closed == 0:
+        return
+    same = " (it is the same file as the full shape)" if part.source == full.source else ""
+    if len(open_components) == 0:
+        what = f"part {part.name!r} is a closed surface without boundary{same}"
+    else:
+        what = (
+            f"{n_closed} of the {part.n_components} connected components of part "
+            f"{part.name!r} are closed surfaces without boundary"
+        )
+    raise InputError(
+        part.source,
+        f"{what}: a part needs a boundary, it must be an open piece cut out of the full shape "
+        f"{full.name!r} (a closed part cannot be a partial shape); give the full shape once, "
+        "and as parts only pieces of it",
+    )
+
+
+def _check_sizes(full: Shape, parts: list[Shape], config: MatchConfig) -> None:
+    """Enough vertices for ``solver.k`` eigenpairs (and the Hamiltonian's), before solving."""
+    solver = config.solver
+    k = int(solver.k)
+    for shape in (full, *parts):
+        limit = shape.n_vertices - 2
+        if k > limit:
+            raise InputError(
+                shape.source,
+                f"{shape.name!r} has {shape.n_vertices} vertices, too few for k = {k} "
+                f"eigenpairs: at most k = {max(limit, 0)} is possible; set a smaller k with "
+                f"`spfc match --k {max(limit, 1)}` or the config key solver.k",
+            )
+    ham = solver.hamiltonian
+    if solver.gamma1 > 0 and ham.mode == "reduced":
+        limit = full.n_vertices - 2
+        if ham.basis_size > limit:
+            raise InputError(
+                full.source,
+                f"{full.name!r} has {full.n_vertices} vertices, too few for the Hamiltonian "
+                f"basis of {ham.basis_size} eigenpairs (at most {max(limit, 0)}); set the "
+                "config key solver.hamiltonian.basis_size",
+            )
+    if solver.gamma1 > 0:
+        for part in parts:
+            limit = len(part.interior_vertices) - 2
+            if ham.k_h > limit:
+                raise InputError(
+                    part.source,
+                    f"{part.name!r} has {len(part.interior_vertices)} interior vertices, too few "
+                    f"for k_h = {ham.k_h} Dirichlet eigenpairs (at most {max(limit, 0)}); set "
+                    "the config key solver.hamiltonian.k_h, or solver.gamma1 = 0 to match "
+                    "without the part regulariser",
+                )
 
 
 def match(
@@ -148,7 +213,7 @@ def match(
     from .solver import solve
 
     config = config or MatchConfig()
-    check_problem(full, parts)
+    check_problem(full, parts, config)
     reporter = Reporter(callback, cancel)
     t0 = time.perf_counter()
     with threadpool_limits(limits=config.blas_threads, user_api="blas"):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import subprocess
 import sys
@@ -9,7 +10,7 @@ import sys
 import numpy as np
 import pytest
 
-from spfc_core import cli, evaluate, load_mesh
+from spfc_core import InputError, MeshWarning, Shape, cli, evaluate, load_mesh
 from spfc_core import export as ex
 from spfc_core.datasets import load_ground_truth, read_map
 from spfc_core.demo import demo_paths
@@ -171,24 +172,23 @@ def test_match_small_problem_quiet_and_progress(small_problem, tmp_path, capsys)
     assert captured.err == "" and captured.out == ""
     assert {p.name for p in out.iterdir()} == OUT_FILES | {"p_part1.map", "p_part2.map"}
     assert "evaluation" not in json.loads((out / "report.json").read_text())
-    assert (
-        cli.main(
-            [
-                "match",
-                str(full),
-                *map(str, parts),
-                "-o",
-                str(out),
-                "--config",
-                str(cfg),
-                "--refine",
-                "none",
-                "--gt",
-                *map(str, gts),
-            ]
-        )
-        == 0
-    )
+    rerun = [
+        "match",
+        str(full),
+        *map(str, parts),
+        "-o",
+        str(out),
+        "--config",
+        str(cfg),
+        "--refine",
+        "none",
+        "--gt",
+        *map(str, gts),
+    ]
+    assert cli.main(rerun) == 2  # the folder holds the first run
+    err = capsys.readouterr().err
+    assert f"{out}: holds an earlier spfc run" in err and "--overwrite" in err
+    assert cli.main([*rerun, "--overwrite"]) == 0
     captured = capsys.readouterr()
     assert "steps |" in captured.err  # tqdm progress on stderr (drawn at once, then updated)
     assert "p_part1: mean geodesic error" in captured.out
@@ -305,7 +305,7 @@ def test_ctrl_c_during_export_keeps_previous_output(small_problem, tmp_path, mon
         raise KeyboardInterrupt
 
     monkeypatch.setattr(ex, "write_segmentation_ply", interrupted)
-    assert cli.main([*argv, "--seed", "5"]) == 130
+    assert cli.main([*argv, "--seed", "5", "--overwrite"]) == 130
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
     assert [p.name for p in out.parent.iterdir()] == ["out"]
 
@@ -383,3 +383,120 @@ def test_progress_bar_counts_milestones(capsys):
     quiet = _Progress(quiet=True, n_solver=3, n_parts=2)
     quiet(Snapshot("solver"))  # no bar, no error
     assert quiet.bar is None
+
+
+def _never_solve(monkeypatch):
+    import spfc_core.solver as solver_mod
+
+    def fail(*args, **kwargs):
+        raise AssertionError("the solver ran before the input was checked")
+
+    monkeypatch.setattr(solver_mod, "solve", fail)
+
+
+def test_same_file_as_full_and_part_names_the_file_and_the_boundary(tmp_path, capsys, monkeypatch):
+    _never_solve(monkeypatch)
+    full = capsule()
+    path = tmp_path / "whole.off"
+    write_off(path, full.vertices, full.faces)
+    out = tmp_path / "out"
+    assert cli.main(["match", str(path), str(path), "-o", str(out), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert f"{path}: part 'whole' is a closed surface without boundary" in err
+    assert "same file as the full shape" in err and "a part needs a boundary" in err
+    assert "Dirichlet" not in err and "Traceback" not in err
+    assert not out.exists()
+
+
+def test_part_with_a_closed_component_is_refused(tmp_path):
+    from spfc_core.pipeline import check_problem
+
+    from .meshgen import grid, icosphere
+
+    full = capsule()
+    sheet, ball = grid(6, size=0.3), icosphere(1, radius=0.1)
+    verts = np.r_[sheet.vertices, ball.vertices + 2.0]
+    faces = np.r_[sheet.faces, ball.faces + sheet.n_vertices]
+    with pytest.warns(MeshWarning, match="2 connected components"):
+        part = Shape.from_arrays(verts, faces, name="two", source="two.off")
+    with pytest.raises(InputError, match="two.off: 1 of the 2 connected components .* closed"):
+        check_problem(full, [part])
+
+
+def test_too_small_part_says_how_to_set_k(tmp_path, capsys, monkeypatch):
+    _never_solve(monkeypatch)
+    from .meshgen import grid
+
+    full, small = capsule(), grid(6, size=0.3)  # 36 vertices: at most k = 34
+    write_off(tmp_path / "full.off", full.vertices, full.faces)
+    write_off(tmp_path / "tiny.off", small.vertices, small.faces)
+    argv = ["match", str(tmp_path / "full.off"), str(tmp_path / "tiny.off"), "-q"]
+    assert cli.main([*argv, "-o", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert f"{tmp_path / 'tiny.off'}: 'tiny' has 36 vertices, too few for k = 90" in err
+    assert "at most k = 34" in err and "spfc match --k 34" in err and "solver.k" in err
+    # with --k small enough the size check passes (and the Hamiltonian's k_h is checked next)
+    assert cli.main([*argv, "-o", str(tmp_path / "out"), "--k", "30"]) == 2
+    err = capsys.readouterr().err
+    assert "too few for k =" not in err
+    assert "interior vertices, too few for k_h = 20" in err and "solver.hamiltonian.k_h" in err
+
+
+def test_k_option_sets_solver_k():
+    args = cli.build_parser().parse_args(["match", "a.off", "b.off", "-o", "out", "--k", "30"])
+    assert cli._config_from_args(args).solver.k == 30
+    bad = cli.build_parser().parse_args(["match", "a.off", "b.off", "-o", "out", "--k", "0"])
+    with pytest.raises(InputError, match="--k: must be a positive"):
+        cli._config_from_args(bad)
+
+
+def test_folder_with_other_files_refused_before_any_work(tmp_path, capsys, monkeypatch):
+    _never_solve(monkeypatch)
+    full, parts, _ = write_capsule_problem(tmp_path / "data", 0.5, 0)
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "thesis.tex").write_text("precious")
+    for extra in ([], ["--overwrite"]):
+        assert cli.main(["match", str(full), *map(str, parts), "-o", str(out), "-q", *extra]) == 2
+        err = capsys.readouterr().err
+        assert f"{out}: is not empty and is not an spfc run folder" in err and "thesis.tex" in err
+    assert [p.name for p in out.iterdir()] == ["thesis.tex"]
+
+
+def _all_parsers(parser):
+    yield parser
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in action.choices.values():
+                yield from _all_parsers(sub)
+
+
+def test_every_option_of_every_command_has_help_with_its_default():
+    parsers = list(_all_parsers(cli.build_parser()))
+    assert {p.prog.split()[-1] for p in parsers} >= {
+        "info",
+        "match",
+        "demo",
+        "bench",
+        "make-multipart",
+    }
+    for parser in parsers:
+        assert issubclass(parser.formatter_class, argparse.ArgumentDefaultsHelpFormatter)
+        formatter = parser._get_formatter()
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                continue
+            where = f"{parser.prog} {action.option_strings or action.dest}"
+            assert action.help and action.help.strip(), f"{where}: no help text"
+            text = formatter._expand_help(action)
+            if action.option_strings and action.default not in (None, False, argparse.SUPPRESS):
+                assert f"(default: {action.default})" in text, f"{where}: default not shown"
+    match_help = " ".join(
+        cli.build_parser()._subparsers._group_actions[0].choices["match"].format_help().split()
+    )
+    for needle in ("--refine", "(default: the config's, regzoomout)", "--seed", "--overwrite"):
+        assert needle in match_help
+    bench_help = " ".join(
+        cli.build_parser()._subparsers._group_actions[0].choices["bench"].format_help().split()
+    )
+    assert "results folder" in bench_help and "(default: 1)" in bench_help

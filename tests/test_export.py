@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import warnings
@@ -163,42 +164,101 @@ def test_failed_export_keeps_old_files(tmp_path, monkeypatch):
 
     monkeypatch.setattr(ex, "write_segmentation_ply", half_then_fail)
     with pytest.raises(OSError, match="disk full"):
-        export_result(out, full, parts, _fake_result(full, parts, gts, noise=30), gts)
+        export_result(
+            out, full, parts, _fake_result(full, parts, gts, noise=30), gts, overwrite=True
+        )
     after = {p.name: p.read_bytes() for p in out.iterdir()}
     assert after == before, "a failed export changed existing files"
     assert read_segmentation_ply(files["segmentation"])[2].shape == (full.n_vertices,)
     assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == []
 
 
-def test_interrupt_while_moving_files_restores_old_ones(tmp_path, monkeypatch):
+@pytest.mark.parametrize("interrupted_rename", [1, 2])
+def test_interrupt_while_swapping_folders_restores_old_run(
+    tmp_path, monkeypatch, interrupted_rename
+):
     full, parts, gts = _problem(tmp_path)
     out = tmp_path / "out"
     export_result(out, full, parts, _fake_result(full, parts, gts), gts)
     before = {p.name: p.read_bytes() for p in out.iterdir()}
-    real_replace = os.replace
+    real_rename = os.rename
     calls = {"n": 0}
 
-    def flaky_replace(a, b):
+    def flaky_rename(a, b):
         calls["n"] += 1
-        if calls["n"] == 8:  # 5 old files backed up, 2 new ones moved in, then Ctrl-C
+        if calls["n"] == interrupted_rename:  # 1: old run aside, 2: new run into place
             raise KeyboardInterrupt
-        return real_replace(a, b)
+        return real_rename(a, b)
 
-    monkeypatch.setattr(ex.os, "replace", flaky_replace)
-    # writes inside the staging folder also use os.replace: count only _commit's calls
-    staged = {"on": False}
-    real_commit = ex._commit
-
-    def commit(staging, o, names):
-        calls["n"] = 0
-        staged["on"] = True
-        return real_commit(staging, o, names)
-
-    monkeypatch.setattr(ex, "_commit", commit)
+    monkeypatch.setattr(ex.os, "rename", flaky_rename)
     with pytest.raises(KeyboardInterrupt):
-        export_result(out, full, parts, _fake_result(full, parts, gts, noise=30), gts)
-    assert staged["on"]
+        export_result(
+            out, full, parts, _fake_result(full, parts, gts, noise=30), gts, overwrite=True
+        )
+    assert calls["n"] >= interrupted_rename
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == []
+
+
+def _renamed(parts, names):
+    return [dataclasses.replace(p, name=n) for p, n in zip(parts, names, strict=True)]
+
+
+def test_folder_with_earlier_run_refused_unless_overwrite_then_replaced_whole(tmp_path):
+    full, parts, gts = _problem(tmp_path)
+    out = tmp_path / "out"
+    export_result(out, full, parts, _fake_result(full, parts, gts), gts)
+    assert ex.holds_run(out)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    new_parts = _renamed(parts, ["left", "right"])
+    with pytest.raises(InputError, match=r"out: holds an earlier spfc run .*--overwrite"):
+        export_result(out, full, new_parts, _fake_result(full, parts, gts))
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    export_result(out, full, new_parts, _fake_result(full, parts, gts), overwrite=True)
+    # one consistent run: the old half_*.map files are gone with the old run
+    assert {p.name for p in out.iterdir()} == {
+        "left.map",
+        "right.map",
+        "result.npz",
+        "segmentation.ply",
+        "report.json",
+    }
+    assert "evaluation" not in json.loads((out / "report.json").read_text())
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == []
+
+
+def test_folder_with_other_files_refused_even_with_overwrite(tmp_path):
+    full, parts, gts = _problem(tmp_path)
+    res = _fake_result(full, parts, gts)
+    for content in ("notes.txt", "report.json"):
+        out = tmp_path / f"out_{content}"
+        out.mkdir()
+        (out / content).write_text("my own work")
+        for overwrite in (False, True):
+            with pytest.raises(InputError, match=f"is not an spfc run folder .*{content}"):
+                export_result(out, full, parts, res, overwrite=overwrite)
+        assert [p.name for p in out.iterdir()] == [content]
+        assert (out / content).read_text() == "my own work"
+    # an earlier run plus a file the user added is not replaced either
+    out = tmp_path / "run"
+    export_result(out, full, parts, res)
+    (out / "notes.txt").write_text("keep me")
+    with pytest.raises(InputError, match="notes.txt"):
+        export_result(out, full, parts, res, overwrite=True)
+    assert (out / "notes.txt").read_text() == "keep me"
+
+
+def test_empty_existing_folder_and_new_parents_are_fine(tmp_path):
+    full, parts, gts = _problem(tmp_path)
+    res = _fake_result(full, parts, gts)
+    (tmp_path / "empty").mkdir()
+    export_result(tmp_path / "empty", full, parts, res)
+    assert ex.holds_run(tmp_path / "empty")
+    export_result(tmp_path / "a" / "b" / "c", full, parts, res)
+    assert ex.holds_run(tmp_path / "a" / "b" / "c")
+    # a plain folder's mode (0777 & ~umask), not mkdtemp's 0700
+    mode = (tmp_path / "a" / "b" / "c").stat().st_mode & 0o777
+    assert mode == 0o777 & ~ex._umask()
 
 
 def test_new_outdir_removed_when_export_fails(tmp_path, monkeypatch):
@@ -212,6 +272,9 @@ def test_new_outdir_removed_when_export_fails(tmp_path, monkeypatch):
         export_result(tmp_path / "new", full, parts, _fake_result(full, parts, gts))
     assert not (tmp_path / "new").exists()
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".new")]
+    with pytest.raises(KeyboardInterrupt):
+        export_result(tmp_path / "p" / "q" / "new", full, parts, _fake_result(full, parts, gts))
+    assert not (tmp_path / "p").exists(), "parents created for a failed export were left"
 
 
 def test_export_rejects_mismatched_inputs(tmp_path):
@@ -278,5 +341,82 @@ def test_part_file_stems_unique_and_safe():
         def __init__(self, name):
             self.name = name
 
-    stems = ex.part_file_stems([P("a b"), P("a b"), P("report"), P("../x")])
-    assert stems == ["a_b", "a_b_2", "report_2", "x"]
+    names = ["a b", "a b", "report", "../x", "部分 1", "Part", "part", "a\x00b\nc", "CON", " . "]
+    stems = ex.part_file_stems([P(n) for n in names])
+    assert stems == [
+        "a b",
+        "a b_2",
+        "report_2",
+        "_x",
+        "部分 1",
+        "Part",
+        "part_2",
+        "a_b_c",
+        "CON_",
+        "part_3",
+    ]
+    long = ex.safe_file_stem("é" * 300)
+    assert len(long.encode("utf-8")) <= 200 and set(long) == {"é"}
+
+
+def test_unicode_part_name_kept_in_map_file_name(tmp_path):
+    full, parts, gts = _problem(tmp_path)
+    src = tmp_path / "部分 1.off"
+    write_off(src, parts[0].vertices, parts[0].faces)
+    unicode_part = load_mesh(src)
+    assert unicode_part.name == "部分 1"
+    files = export_result(
+        tmp_path / "out", full, [unicode_part, parts[1]], _fake_result(full, parts, gts)
+    )
+    assert files["map_1"].name == "部分 1.map" and files["map_1"].is_file()
+    report = json.loads(files["report"].read_text(encoding="utf-8"))
+    assert report["parts"][0]["map"] == "部分 1.map"
+    assert "部分 1" in files["report"].read_text(encoding="utf-8")  # readable, not escaped
+
+
+def _write_soup(path, shape):
+    """``shape`` as a triangle soup file: corner ``3 f + c`` is vertex ``faces[f, c]``."""
+    write_off(
+        path,
+        shape.vertices[shape.faces].reshape(-1, 3),
+        np.arange(3 * shape.n_faces).reshape(-1, 3),
+    )
+
+
+def test_soup_part_and_soup_full_maps_are_per_file_vertex(tmp_path):
+    full_idx, parts_idx, gts = _problem(tmp_path, with_unreferenced=False)
+    _write_soup(tmp_path / "full_soup.off", full_idx)
+    _write_soup(tmp_path / "half_soup.off", parts_idx[0])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", MeshWarning)
+        full = load_mesh(tmp_path / "full_soup.off")
+        part = load_mesh(tmp_path / "half_soup.off")
+    assert full.n_vertices == full_idx.n_vertices and part.n_vertices == parts_idx[0].n_vertices
+    # the soups keep the indexed meshes' vertex order (first corners come in face order), so
+    # translate the ground truth: indexed vertex -> soup vertex, by position
+    pos = {tuple(np.round(v, 6)): i for i, v in enumerate(full.vertices)}
+    to_full = np.array([pos[tuple(np.round(v, 6))] for v in full_idx.vertices])
+    ppos = {tuple(np.round(v, 6)): i for i, v in enumerate(part.vertices)}
+    to_part = np.array([ppos[tuple(np.round(v, 6))] for v in parts_idx[0].vertices])
+    p2p = np.empty(part.n_vertices, np.int64)
+    p2p[to_part] = to_full[gts[0]]
+    res = _fake_result(full, [part, parts_idx[1]], [p2p, to_full[gts[1]]])
+    files = export_result(tmp_path / "out", full, [part, parts_idx[1]], res)
+    raw = read_map(files["map_1"])
+    # one line per file vertex (corner) of the soup part, each with its vertex's match ...
+    assert len(raw) == 3 * part.n_faces == part.n_source_vertices
+    np.testing.assert_array_equal(raw, full.to_file_index(p2p)[part.file_to_vertex])
+    # ... written in the full soup's file indices: the lowest corner of the matched vertex
+    assert set(raw.tolist()) <= set(full.vertex_ids.tolist())
+    np.testing.assert_array_equal(full.from_file_index(raw), p2p[part.file_to_vertex])
+    # and it reads back as the same map
+    back = load_ground_truth(files["map_1"], full, part)
+    np.testing.assert_array_equal(back.vertex_map, p2p)
+    # a ground truth given per file vertex that names *other* corners of the same full vertices
+    other_corner = np.array(
+        [np.flatnonzero(full.file_to_vertex == v).max() for v in p2p[part.file_to_vertex]]
+    )
+    assert (other_corner != raw).any()
+    (tmp_path / "gt_corners.map").write_text("\n".join(map(str, other_corner)) + "\n")
+    gt = load_ground_truth(tmp_path / "gt_corners.map", full, part)
+    np.testing.assert_array_equal(gt.vertex_map, p2p)

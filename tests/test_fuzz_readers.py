@@ -22,7 +22,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from spfc_core.datasets import read_baryc_gt, read_map, read_vts
-from spfc_core.errors import GroundTruthError, InputError, MeshError
+from spfc_core.errors import GroundTruthError, InputError, MeshError, MeshWarning
 from spfc_core.mesh import load_mesh
 
 from .meshgen import write_off
@@ -50,11 +50,32 @@ def _valid_files(folder) -> dict[str, bytes]:
     out["mesh.obj"] = trimesh.exchange.obj.export_obj(m).encode()
     out["binary.stl"] = trimesh.exchange.stl.export_stl(m)
     out["ascii.stl"] = trimesh.exchange.stl.export_stl_ascii(m).encode()
+    # triangle soups: every face with its own three vertices, as many exporters write them
+    soup = _soup(m.vertices, m.faces)
+    soup_off = folder / "soup.off"
+    write_off(soup_off, soup.vertices, soup.faces)
+    out["soup.off"] = soup_off.read_bytes()
+    out["soup_ascii.ply"] = trimesh.exchange.ply.export_ply(soup, encoding="ascii")
+    out["soup_binary.ply"] = trimesh.exchange.ply.export_ply(soup, encoding="binary")
+    out["soup.obj"] = trimesh.exchange.obj.export_obj(soup).encode()
     for name, data in out.items():  # sanity: the unmodified files load
         p = folder / name
         p.write_bytes(data)
-        assert load_mesh(p).n_vertices == len(m.vertices), name
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore" if name.startswith("soup") else "error", MeshWarning)
+            assert load_mesh(p).n_vertices == len(m.vertices), name
     return out
+
+
+def _soup(vertices, faces, order=None) -> trimesh.Trimesh:
+    """The triangle soup of a mesh: corner ``3 f + c`` is vertex ``faces[f, c]``."""
+    corners = np.asarray(vertices)[np.asarray(faces)].reshape(-1, 3)
+    tris = np.arange(len(corners)).reshape(-1, 3)
+    if order is not None:  # renumber the corners: file vertex order[i] is corner i
+        inv = np.empty_like(order)
+        inv[order] = np.arange(len(order))
+        corners, tris = corners[np.argsort(inv)], inv[tris]
+    return trimesh.Trimesh(corners, tris, process=False)
 
 
 @pytest.fixture(scope="module")
@@ -114,6 +135,54 @@ def test_load_mesh_truncated_or_corrupted_valid_files(work, data, gz):
     path = folder / ("fuzzed_" + name + (".gz" if gz else ""))
     path.write_bytes(payload)
     _load_only_mesh_error(path)
+
+
+@FUZZ
+@given(
+    subdivisions=st.integers(0, 2),
+    seed=st.integers(0, 2**16),
+    jitter=st.sampled_from([0.0, 1e-9, 1e-7]),
+    keep=st.floats(0.3, 1.0),
+    fmt=st.sampled_from(["off", "obj", "ascii.ply", "binary.ply"]),
+)
+def test_triangle_soups_merge_back_to_the_mesh(work, subdivisions, seed, jitter, keep, fmt):
+    """A soup (any corner order, coordinates jittered below the tolerance, any subset of
+    faces) loads as the mesh it came from, and every file vertex maps to its corner's vertex."""
+    folder, _ = work
+    rng = np.random.default_rng(seed)
+    m = trimesh.creation.icosphere(subdivisions=subdivisions)
+    faces = m.faces[rng.random(len(m.faces)) < keep]
+    if len(faces) == 0:
+        faces = m.faces[:1]
+    order = rng.permutation(3 * len(faces))
+    soup = _soup(m.vertices, faces, order)
+    corners = np.asarray(soup.vertices) + jitter * rng.standard_normal(soup.vertices.shape)
+    soup = trimesh.Trimesh(corners, soup.faces, process=False)
+    path = folder / f"fuzz_soup.{fmt}"
+    if fmt == "off":
+        write_off(path, soup.vertices, soup.faces)
+    elif fmt == "obj":
+        path.write_text(trimesh.exchange.obj.export_obj(soup, digits=12))
+    else:
+        path.write_bytes(trimesh.exchange.ply.export_ply(soup, encoding=fmt.split(".")[0]))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", MeshWarning)
+        shape = load_mesh(path)
+    used = np.unique(faces)
+    assert shape.n_vertices == len(used) and shape.n_faces == len(faces)
+    merged = [str(w.message) for w in caught if "coincident vertices" in str(w.message)]
+    n_merged = len(corners) - len(used)
+    if n_merged:
+        assert len(merged) == 1 and merged[0].startswith(f"{path}: merged {n_merged} coincident")
+    else:
+        assert merged == []
+    assert shape.n_source_vertices == len(corners) == len(shape.file_to_vertex)
+    np.testing.assert_allclose(shape.vertices[shape.file_to_vertex], corners, atol=1e-6)
+    # the representative of a merged vertex is its lowest file index
+    lowest = np.full(shape.n_vertices, len(corners))
+    np.minimum.at(lowest, shape.file_to_vertex, np.arange(len(corners)))
+    np.testing.assert_array_equal(shape.vertex_ids, lowest)
+    np.testing.assert_array_equal(shape.from_file_index(shape.vertex_ids), np.arange(len(used)))
 
 
 _TOKENS = list("0123456789 -+.eE\n\t#xnaif") + [

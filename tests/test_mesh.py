@@ -335,3 +335,110 @@ def test_scaled_keeps_topology_and_rescales_eigenpairs(factor, monkeypatch):
 def test_scaled_rejects_zero_factor():
     with pytest.raises(MeshError, match="non-zero"):
         grid(4).scaled(0.0)
+
+
+def _soup_arrays(shape):
+    """Every face with its own three vertices: corner ``3 f + c`` is ``faces[f, c]``."""
+    return shape.vertices[shape.faces].reshape(-1, 3), np.arange(3 * shape.n_faces).reshape(-1, 3)
+
+
+def test_triangle_soup_is_merged_with_a_warning(tmp_path):
+    sphere = icosphere(2)
+    corners, tris = _soup_arrays(sphere)
+    path = tmp_path / "soup.obj"
+    soup_mesh = trimesh.Trimesh(corners, tris, process=False)
+    path.write_text(trimesh.exchange.obj.export_obj(soup_mesh, digits=15))
+    n_merged = len(corners) - sphere.n_vertices
+    with pytest.warns(MeshWarning, match=f"soup.obj: merged {n_merged} coincident vertices"):
+        soup = load_mesh(path)
+    assert soup.n_vertices == sphere.n_vertices and soup.n_faces == sphere.n_faces
+    assert soup.n_components == 1 and len(soup.boundary_vertices) == 0
+    assert soup.area == pytest.approx(sphere.area, rel=1e-9)
+    # indices: per file vertex (corner); a merged vertex is its lowest corner
+    assert soup.n_source_vertices == len(corners) == len(soup.file_to_vertex)
+    np.testing.assert_allclose(soup.vertices[soup.file_to_vertex], corners, atol=1e-6)
+    first_corner = np.unique(sphere.faces.ravel(), return_index=True)[1]
+    np.testing.assert_array_equal(np.sort(soup.vertex_ids), np.sort(first_corner))
+    np.testing.assert_array_equal(soup.from_file_index(soup.to_file_index([0, 5])), [0, 5])
+    every_corner = soup.from_file_index(np.arange(len(corners)))
+    np.testing.assert_array_equal(soup.faces.ravel(), every_corner)  # same face order
+    # the eigenvalues are those of the indexed mesh
+    np.testing.assert_allclose(soup.eigenpairs(6)[0], sphere.eigenpairs(6)[0], rtol=1e-6, atol=1e-9)
+
+
+def test_merge_tolerance_is_relative_to_the_bounding_box():
+    g = grid(5, size=1.0)
+    for size, gap, merged in ((1.0, 1e-8, True), (1000.0, 1e-5, True), (1.0, 1e-4, False)):
+        v = g.vertices * size
+        v2 = np.r_[v, v[:1] + [gap, 0, 0]]  # a copy of vertex 0, `gap` away
+        f2 = np.r_[g.faces, [[g.n_vertices, 1, 5]]]
+        with warnings.catch_warnings(record=True) as rec:
+            warnings.simplefilter("always")
+            s = Shape.from_arrays(v2, f2)
+        msgs = " ".join(str(w.message) for w in rec)
+        assert ("merged 1 coincident vertices" in msgs) is merged, (size, gap, msgs)
+        assert s.n_vertices == g.n_vertices + (0 if merged else 1)
+        if merged:
+            assert s.from_file_index([g.n_vertices])[0] == 0
+            assert "dropped 1 duplicate faces" not in msgs  # [0, 1, 5] is not a face of g
+
+
+def test_no_merge_keeps_arrays_bit_identical():
+    s = icosphere(3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", MeshWarning)
+        t = Shape.from_arrays(s.vertices, s.faces)
+    np.testing.assert_array_equal(t.vertices, s.vertices)
+    np.testing.assert_array_equal(t.faces, s.faces)
+    np.testing.assert_array_equal(t.file_to_vertex, np.arange(s.n_vertices))
+
+
+QUAD_V = [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [2, 0, 0]]
+
+
+@pytest.mark.parametrize("fmt", ["obj", "ascii_ply", "binary_ply"])
+def test_polygons_in_obj_and_ply_are_triangulated_with_warning(tmp_path, fmt):
+    if fmt == "obj":
+        path = tmp_path / "quad.obj"
+        lines = [f"v {x} {y} {z}" for x, y, z in QUAD_V] + ["f 1 2 3 4", "f 2 5 3"]
+        path.write_text("\n".join(lines) + "\n")
+    else:
+        path = tmp_path / "quad.ply"
+        encoding = fmt.split("_")[0]
+        header = [
+            "ply",
+            f"format {'ascii' if encoding == 'ascii' else 'binary_little_endian'} 1.0",
+            "element vertex 5",
+            "property float x",
+            "property float y",
+            "property float z",
+            "element face 2",
+            "property list uchar int vertex_indices",
+            "end_header",
+        ]
+        head = ("\n".join(header) + "\n").encode()
+        if encoding == "ascii":
+            body = "\n".join(" ".join(map(str, v)) for v in QUAD_V) + "\n4 0 1 2 3\n3 1 4 2\n"
+            path.write_bytes(head + body.encode())
+        else:  # trimesh reads binary lists of one length only: two quads
+            head = head.replace(b"vertex 5", b"vertex 6")
+            body = np.asarray([*QUAD_V, [2, 1, 0]], "<f4").tobytes()
+            body += bytes([4]) + np.array([0, 1, 2, 3], "<i4").tobytes()
+            body += bytes([4]) + np.array([1, 4, 5, 2], "<i4").tobytes()
+            path.write_bytes(head + body)
+    n_quads = 2 if fmt == "binary_ply" else 1
+    with pytest.warns(MeshWarning, match=f"{path.name}: triangulated {n_quads} polygon faces"):
+        s = load_mesh(path)
+    assert s.n_faces == 2 + n_quads and s.area == pytest.approx(1.0 + 0.5 * n_quads)
+
+
+def test_triangle_files_do_not_warn_about_polygons(tmp_path):
+    m = trimesh.creation.icosphere(subdivisions=1)
+    for name, data in (
+        ("t.obj", trimesh.exchange.obj.export_obj(m).encode()),
+        ("t.ply", trimesh.exchange.ply.export_ply(m, encoding="binary")),
+    ):
+        (tmp_path / name).write_bytes(data)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", MeshWarning)
+            load_mesh(tmp_path / name)
