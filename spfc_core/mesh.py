@@ -234,7 +234,9 @@ def _count_polygons(loaded: object, data: bytes, ext: str) -> int:
     return 0
 
 
-def _parse_with_trimesh(data: bytes, ext: str, path: Path) -> tuple[FloatArray, NDArray, int]:
+def _parse_with_trimesh(
+    data: bytes, ext: str, path: Path
+) -> tuple[FloatArray, NDArray | list, int]:
     """Vertices, triangles and the number of polygon faces trimesh triangulated."""
     import trimesh
 
@@ -247,6 +249,15 @@ def _parse_with_trimesh(data: bytes, ext: str, path: Path) -> tuple[FloatArray, 
             force="mesh",
         )
     except Exception as exc:  # trimesh raises many types for garbage input
+        if ext == ".ply":  # e.g. binary face lists of mixed lengths, which trimesh cannot read
+            from .plyio import read_ply_mesh
+
+            verts, polygons = read_ply_mesh(data, path)
+            if len(verts) == 0 or len(polygons) == 0:
+                raise MeshError(
+                    path, f"mesh is empty ({len(verts)} vertices, {len(polygons)} faces)"
+                ) from None
+            return verts, polygons, 0  # validate_arrays triangulates and warns
         msg = f"cannot parse {ext[1:].upper()} file ({type(exc).__name__}: {exc})"
         raise MeshError(path, msg) from None
     verts = np.asarray(getattr(loaded, "vertices", np.zeros((0, 3))), dtype=np.float64)
@@ -435,7 +446,7 @@ def _triangulate(faces: NDArray | list, source: str) -> IntArray:
         for j in range(1, len(f) - 1):
             tris.append((f[0], f[j], f[j + 1]))
     if n_poly:
-        _warn(source, f"triangulated {n_poly} non-triangle faces by fans")
+        _warn(source, f"triangulated {n_poly} polygon faces (more than 3 vertices) by fans")
     if not tris:
         return np.zeros((0, 3), dtype=np.int64)
     return np.asarray(tris, dtype=np.int64)

@@ -64,7 +64,33 @@ def _valid_files(folder) -> dict[str, bytes]:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore" if name.startswith("soup") else "error", MeshWarning)
             assert load_mesh(p).n_vertices == len(m.vertices), name
+    # binary PLY with face lists of mixed lengths (trimesh cannot read it: our reader does)
+    out["mixed_binary.ply"] = _mixed_binary_ply()
+    (folder / "mixed_binary.ply").write_bytes(out["mixed_binary.ply"])
+    with pytest.warns(MeshWarning, match="triangulated 8 polygon faces"):
+        assert load_mesh(folder / "mixed_binary.ply").n_faces == 32
     return out
+
+
+def _mixed_binary_ply() -> bytes:
+    """A 5 x 5 grid: quads in the even cells, two triangles in the odd ones."""
+    x, y = np.meshgrid(np.arange(5.0), np.arange(5.0))
+    verts = np.c_[x.ravel(), y.ravel(), np.zeros(25)].astype("<f4")
+    body = [verts.tobytes()]
+    n_faces = 0
+    for i in range(4):
+        for j in range(4):
+            a, b, c, d = 5 * i + j, 5 * i + j + 1, 5 * (i + 1) + j + 1, 5 * (i + 1) + j
+            polys = [[a, b, c, d]] if (i + j) % 2 == 0 else [[a, b, c], [a, c, d]]
+            for poly in polys:
+                body.append(bytes([len(poly)]) + np.asarray(poly, "<i4").tobytes())
+                n_faces += 1
+    header = (
+        "ply\nformat binary_little_endian 1.0\nelement vertex 25\nproperty float x\n"
+        "property float y\nproperty float z\n"
+        f"element face {n_faces}\nproperty list uchar int vertex_indices\nend_header\n"
+    )
+    return header.encode() + b"".join(body)
 
 
 def _soup(vertices, faces, order=None) -> trimesh.Trimesh:

@@ -99,7 +99,7 @@ def test_missing_file_and_bad_suffix(tmp_path):
 def test_quads_are_triangulated_with_warning(tmp_path):
     v = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float)
     write_off(tmp_path / "q.off", v, [[0, 1, 2, 3]])
-    with pytest.warns(MeshWarning, match="triangulated 1 non-triangle"):
+    with pytest.warns(MeshWarning, match="triangulated 1 polygon faces"):
         s = load_mesh(tmp_path / "q.off")
     assert s.n_faces == 2
     assert s.area == pytest.approx(1.0)
@@ -396,7 +396,7 @@ def test_no_merge_keeps_arrays_bit_identical():
 QUAD_V = [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [2, 0, 0]]
 
 
-@pytest.mark.parametrize("fmt", ["obj", "ascii_ply", "binary_ply"])
+@pytest.mark.parametrize("fmt", ["obj", "ascii_ply", "binary_ply", "binary_quads_ply"])
 def test_polygons_in_obj_and_ply_are_triangulated_with_warning(tmp_path, fmt):
     if fmt == "obj":
         path = tmp_path / "quad.obj"
@@ -420,13 +420,18 @@ def test_polygons_in_obj_and_ply_are_triangulated_with_warning(tmp_path, fmt):
         if encoding == "ascii":
             body = "\n".join(" ".join(map(str, v)) for v in QUAD_V) + "\n4 0 1 2 3\n3 1 4 2\n"
             path.write_bytes(head + body.encode())
-        else:  # trimesh reads binary lists of one length only: two quads
+        elif fmt == "binary_ply":  # a quad and a triangle: trimesh cannot read this one
+            body = np.asarray(QUAD_V, "<f4").tobytes()
+            body += bytes([4]) + np.array([0, 1, 2, 3], "<i4").tobytes()
+            body += bytes([3]) + np.array([1, 4, 2], "<i4").tobytes()
+            path.write_bytes(head + body)
+        else:  # binary, quads only (trimesh reads these)
             head = head.replace(b"vertex 5", b"vertex 6")
             body = np.asarray([*QUAD_V, [2, 1, 0]], "<f4").tobytes()
             body += bytes([4]) + np.array([0, 1, 2, 3], "<i4").tobytes()
             body += bytes([4]) + np.array([1, 4, 5, 2], "<i4").tobytes()
             path.write_bytes(head + body)
-    n_quads = 2 if fmt == "binary_ply" else 1
+    n_quads = 2 if fmt == "binary_quads_ply" else 1
     with pytest.warns(MeshWarning, match=f"{path.name}: triangulated {n_quads} polygon faces"):
         s = load_mesh(path)
     assert s.n_faces == 2 + n_quads and s.area == pytest.approx(1.0 + 0.5 * n_quads)
