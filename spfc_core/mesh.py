@@ -46,8 +46,9 @@ IntArray = NDArray[np.int64]
 SUPPORTED_SUFFIXES = (".off", ".ply", ".obj", ".stl")
 
 #: Vertices closer than this fraction of the bounding-box diagonal (of the referenced
-#: vertices) are one vertex: 1e-6 is far below any edge of a usable mesh and far above the
-#: rounding of coordinates written with 6 significant digits or more.
+#: vertices) are one vertex: far below any edge of a usable mesh, and above the float32
+#: rounding (6e-8 relative) of coordinates about the size of the shape, so soups written in
+#: float32 (binary STL/PLY) or with 7+ significant digits weld.
 MERGE_TOLERANCE = 1e-6
 
 
