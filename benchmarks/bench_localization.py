@@ -45,11 +45,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from spfc_core.bench import resolve_root_or_exit  # noqa: E402
 from spfc_core.config import SolverConfig  # noqa: E402
 from spfc_core.datasets import shrec16_multipart  # noqa: E402
 from spfc_core.evaluate import indicator_iou  # noqa: E402
 from spfc_core.solver import eta_of, solve  # noqa: E402
+
+from _common import resolve_root_or_exit  # noqa: E402
 
 CLASSES = ["cat", "centaur", "david", "dog", "horse", "michael", "victoria", "wolf"]
 

@@ -32,7 +32,6 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from spfc_core.bench import resolve_root_or_exit  # noqa: E402
 from spfc_core.config import SolverConfig  # noqa: E402
 from spfc_core.datasets import shrec16_multipart  # noqa: E402
 from spfc_core.hamiltonian import (  # noqa: E402
@@ -42,6 +41,8 @@ from spfc_core.hamiltonian import (  # noqa: E402
     ReducedHamiltonianBasis,
 )
 from spfc_core.mesh import normalize_together  # noqa: E402
+
+from _common import resolve_root_or_exit  # noqa: E402
 
 CLASSES = ["cat", "centaur", "david", "dog", "horse", "michael", "victoria", "wolf"]
 K_EXACT = 10

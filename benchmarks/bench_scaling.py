@@ -77,7 +77,6 @@ from scipy.spatial import cKDTree
 from threadpoolctl import threadpool_limits
 
 from spfc_core import descriptors as dsc
-from spfc_core.bench import resolve_root_or_exit
 from spfc_core.config import MatchConfig
 from spfc_core.datasets import GroundTruth, MultiPartProblem, Shrec16Partial, make_multipart
 from spfc_core.evaluate import GeodesicEvaluator
@@ -85,6 +84,8 @@ from spfc_core.mesh import Shape, normalize_together
 from spfc_core.pipeline import match
 from spfc_core.proposals import propose_regions
 from spfc_core.zoomout import zoomout
+
+from _common import resolve_root_or_exit
 
 log = logging.getLogger("bench_scaling")
 

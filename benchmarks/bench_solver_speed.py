@@ -24,10 +24,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from spfc_core.bench import resolve_root_or_exit  # noqa: E402
 from spfc_core.config import MatchConfig  # noqa: E402
 from spfc_core.datasets import shrec16_multipart  # noqa: E402
 from spfc_core.pipeline import match  # noqa: E402
+
+from _common import resolve_root_or_exit  # noqa: E402
 
 
 def main() -> None:

@@ -210,15 +210,6 @@ def resolve_root(protocol: str, root: str | Path | None, flag: str = "--root") -
     return p
 
 
-def resolve_root_or_exit(protocol: str, root: str | Path | None, flag: str = "--data") -> Path:
-    """:func:`resolve_root` for scripts: a bad or missing folder exits with the message on
-    stderr (status 1) instead of a traceback."""
-    try:
-        return resolve_root(protocol, root, flag)
-    except InputError as exc:
-        raise SystemExit(f"error: {exc}") from None
-
-
 def _name_ok(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9._+-]+", "_", name).strip("._") or "problem"
 

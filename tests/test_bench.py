@@ -306,7 +306,33 @@ def test_resolve_root_names_the_callers_flag(monkeypatch, tmp_path) -> None:
         bench.resolve_root("shrec16", None)
     with pytest.raises(InputError, match=r"--data.*not given and SPFC_DATA is unset"):
         bench.resolve_root("shrec16-multipart", None, "--data")
-    with pytest.raises(SystemExit, match=r"error: --data: not given and SPFC_DATA is unset"):
-        bench.resolve_root_or_exit("shrec16-multipart", None)
     (tmp_path / "shrec16_partial_train").mkdir()
     assert bench.resolve_root("shrec16", tmp_path) == tmp_path / "shrec16_partial_train"
+
+
+BENCHMARKS = Path(__file__).resolve().parent.parent / "benchmarks"
+
+
+def test_scripts_exit_with_one_line_on_a_missing_data_folder(monkeypatch, tmp_path) -> None:
+    """The SystemExit lives with the scripts (benchmarks/_common.py); the library raises."""
+    import importlib.util
+    import subprocess
+    import sys
+
+    assert not hasattr(bench, "resolve_root_or_exit")
+    spec = importlib.util.spec_from_file_location("_common", BENCHMARKS / "_common.py")
+    common = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(common)
+    monkeypatch.delenv("SPFC_DATA", raising=False)
+    with pytest.raises(SystemExit, match=r"error: --data: not given and SPFC_DATA is unset"):
+        common.resolve_root_or_exit("shrec16-multipart", None)
+    missing = tmp_path / "nowhere"
+    proc = subprocess.run(
+        [sys.executable, str(BENCHMARKS / "bench_solver_speed.py"), "--data", str(missing)],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=120,
+    )
+    assert proc.returncode == 1
+    assert proc.stderr.strip() == f"error: {missing}: does not exist"

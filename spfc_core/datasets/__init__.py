@@ -1,0 +1,75 @@
+"""Ground-truth files, benchmark layouts and the multi-part problem generator.
+
+One concept per module; every public name is re-exported here, so
+``from spfc_core.datasets import X`` is the import to use.
+
+=========================================  ===================================================
+:mod:`~spfc_core.datasets.groundtruth`     :class:`GroundTruth` and the ``.baryc_gt``,
+                                           ``.vts`` and ``.map`` readers/writers (index
+                                           conventions in its docstring)
+:mod:`~spfc_core.datasets.layouts`         the SHREC'16 partial and FAUST_r folder layouts
+:mod:`~spfc_core.datasets.multipart`       cutting shapes into pieces, :class:`MultiPartProblem`
+                                           and the benchmark problem generators
+=========================================  ===================================================
+"""
+
+from __future__ import annotations
+
+from .groundtruth import (
+    BARY_SUM_TOL,
+    GroundTruth,
+    file_vertex_count,
+    load_ground_truth,
+    load_vts_pair,
+    read_baryc_gt,
+    read_map,
+    read_mesh_file_faces,
+    read_off_faces,
+    read_vts,
+    vts_map,
+    write_baryc_gt,
+    write_map,
+    write_vts,
+)
+from .layouts import FaustR, PartialPair, Shrec16Partial, default_data_root
+from .multipart import (
+    MultiPartProblem,
+    face_adjacency_graph,
+    faust_multipart,
+    gt_image_region,
+    make_multipart,
+    piece_faces_submesh,
+    punch_holes,
+    shrec16_multipart,
+    split_into_pieces,
+)
+
+__all__ = [
+    "BARY_SUM_TOL",
+    "FaustR",
+    "GroundTruth",
+    "MultiPartProblem",
+    "PartialPair",
+    "Shrec16Partial",
+    "default_data_root",
+    "face_adjacency_graph",
+    "faust_multipart",
+    "file_vertex_count",
+    "gt_image_region",
+    "load_ground_truth",
+    "load_vts_pair",
+    "make_multipart",
+    "piece_faces_submesh",
+    "punch_holes",
+    "read_baryc_gt",
+    "read_map",
+    "read_mesh_file_faces",
+    "read_off_faces",
+    "read_vts",
+    "shrec16_multipart",
+    "split_into_pieces",
+    "vts_map",
+    "write_baryc_gt",
+    "write_map",
+    "write_vts",
+]
