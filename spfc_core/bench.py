@@ -11,7 +11,10 @@ Protocols
     shrec16_multipart`), matched jointly to the null shape.
 ``faust-multipart``
     FAUST_r: scan ``10 s + 1`` cut into pieces and matched to scan ``10 s`` of every subject
-    (:func:`spfc_core.datasets.faust_multipart`).
+    (:func:`spfc_core.datasets.faust_multipart`); with ``--cross-subject`` to scan
+    ``10 ((s + 1) mod 10)``, another subject's body. ``--parts 1`` is the pairwise variant:
+    one partial fragment, the scan cut in two with piece 1 dropped
+    (:func:`spfc_core.datasets.faust_cut`).
 ``pairs``
     A CSV file (``--root FILE.csv``) with a header and the columns ``full``, ``parts``
     (``;``-separated), ``gts`` (``;``-separated, one per part) and optionally ``format``
@@ -19,6 +22,13 @@ Protocols
     (``;``-separated) and ``full_gt`` (for ``vts``: the full shape's ``.vts`` file; then
     ``gts`` hold the parts' ``.vts`` files). ``part`` / ``gt`` are accepted as column names
     too. Relative paths are relative to the CSV's folder.
+
+Splits (``--split``)
+--------------------
+``dev``, ``test`` or ``all`` (default) as :func:`spfc_core.datasets.split_of` defines them:
+SHREC'16 shapes 1, 2 and odd numbers are dev, even numbers from 4 up are test; every FAUST_r
+problem is test. Each row of ``summary.json`` records its split, the summary the selection's
+and, for ``all``, the means per split (``by_split``).
 
 Methods (:data:`METHODS`)
 -------------------------
@@ -148,6 +158,10 @@ class BenchSpec:
         Seed of the multi-part generator.
     holes : int
         Holes punched in every piece (multi-part protocols).
+    split : str
+        ``"dev"``, ``"test"`` or ``"all"`` (see :func:`spfc_core.datasets.split_of`).
+    cross_subject : bool
+        ``faust-multipart``: match to another subject's scan.
     """
 
     protocol: str
@@ -159,12 +173,20 @@ class BenchSpec:
     parts: int = 3
     split_seed: int = 0
     holes: int = 0
+    split: str = "all"
+    cross_subject: bool = False
 
     def key(self) -> dict[str, Any]:
-        """The parameters that change a problem's content (stored with every result)."""
+        """The parameters that change a problem's content (stored with every result).
+
+        The split is not one of them: it only selects problems, so runs of the dev and the
+        test split can share an output folder with a run of all.
+        """
         out: dict[str, Any] = {"protocol": self.protocol}
         if self.protocol in ("shrec16-multipart", "faust-multipart"):
             out.update(parts=self.parts, split_seed=self.split_seed, holes=self.holes)
+        if self.cross_subject:
+            out["cross_subject"] = True
         return out
 
 
@@ -176,6 +198,7 @@ class Problem:
     protocol: str
     root: str
     args: dict[str, Any] = field(default_factory=dict)
+    split: str | None = None
 
 
 # --------------------------------------------------------------------------------------------
@@ -222,20 +245,37 @@ def list_problems(spec: BenchSpec) -> list[Problem]:
     InputError
         Unknown protocol, missing or malformed dataset folder or CSV file.
     """
-    from .datasets import FaustR, Shrec16Partial
+    from .datasets import (
+        FaustR,
+        Shrec16Partial,
+        check_split,
+        faust_cut,
+        faust_problem_name,
+        select_split,
+        split_of,
+    )
 
     root = spec.root
+    split = check_split(spec.split)
+    if spec.cross_subject and spec.protocol != "faust-multipart":
+        raise InputError("--cross-subject", "applies to the faust-multipart protocol only")
+    if split != "all" and spec.protocol == "pairs":
+        raise InputError("--split", "applies to the SHREC'16 and FAUST_r protocols, not pairs")
+    if split == "dev" and spec.protocol == "faust-multipart":
+        raise InputError("--split", "every FAUST_r problem is in the test split; dev has none")
     probs: list[Problem] = []
     if spec.protocol in ("shrec16", "shrec16-multipart"):
         ds = Shrec16Partial(root)
         counts: dict[str, int] = {}
-        for name in ds.partials(spec.subset, spec.classes):
+        for name in select_split(ds.partials(spec.subset, spec.classes), split):
             cls = ds.class_of(name)
             if spec.per_class is not None and counts.get(cls, 0) >= spec.per_class:
                 continue
             counts[cls] = counts.get(cls, 0) + 1
             if spec.protocol == "shrec16":
-                probs.append(Problem(name, spec.protocol, str(root), {"partial": name}))
+                probs.append(
+                    Problem(name, spec.protocol, str(root), {"partial": name}, split_of(name))
+                )
             else:
                 pname = f"{name}_m{spec.parts}_s{spec.split_seed}"
                 if spec.holes:
@@ -251,26 +291,18 @@ def list_problems(spec: BenchSpec) -> list[Problem]:
                             "seed": spec.split_seed,
                             "holes": spec.holes,
                         },
+                        split_of(name),
                     )
                 )
     elif spec.protocol == "faust-multipart":
         ds_f = FaustR(root)
-        subjects = sorted({ds_f.subject(i) for i in ds_f.indices})
-        for s in subjects:
-            i, j = 10 * s + 1, 10 * s
-            if i not in ds_f.indices or j not in ds_f.indices:
-                continue
-            pname = f"{ds_f.name(i)}_to_{ds_f.name(j)}_m{spec.parts}_s{spec.split_seed}"
-            if spec.holes:
-                pname += f"_h{spec.holes}"
-            probs.append(
-                Problem(
-                    pname,
-                    spec.protocol,
-                    str(root),
-                    {"i": i, "j": j, "m": spec.parts, "seed": spec.split_seed, "holes": spec.holes},
-                )
-            )
+        pieces, drop = faust_cut(spec.parts)
+        for i, j in ds_f.multipart_pairs(spec.cross_subject):
+            pname = faust_problem_name(i, j, spec.parts, spec.split_seed, spec.holes)
+            args = {"i": i, "j": j, "m": pieces, "seed": spec.split_seed, "holes": spec.holes}
+            if drop is not None:
+                args["drop_piece"] = drop
+            probs.append(Problem(pname, spec.protocol, str(root), args, split_of(pname)))
     elif spec.protocol == "pairs":
         probs = read_pairs_csv(root)
     else:
@@ -492,7 +524,14 @@ def load_problem(prob: Problem) -> LoadedProblem:
         i, j = a["i"], a["j"]
         src, full = ds.shape(i), ds.shape(j)
         mp = make_multipart(
-            src, full, ds.pair_gt(i, j), m=a["m"], seed=a["seed"], holes=a["holes"], name=prob.name
+            src,
+            full,
+            ds.pair_gt(i, j),
+            m=a["m"],
+            seed=a["seed"],
+            drop_piece=a.get("drop_piece"),
+            holes=a["holes"],
+            name=prob.name,
         )
         return LoadedProblem(
             mp.full, mp.parts, mp.gts, None, int(mp.metadata.get("close_rings", 1))
@@ -564,6 +603,7 @@ def run_problem(prob: Problem, config_dict: dict[str, Any]) -> dict[str, Any]:
     al = ev["all"]
     row = {
         "name": prob.name,
+        "split": prob.split,
         "n_parts": len(lp.parts),
         "full": lp.full.name,
         "full_vertices": lp.full.n_vertices,
@@ -861,11 +901,22 @@ def run_bench(
             raise
         ex.shutdown(wait=True)
 
-    ordered = [rows[p.name] for p in problems if p.name in rows]
+    # The split comes from the problem list, so rows resumed from older runs get it too.
+    ordered = [{**rows[p.name], "split": p.split} for p in problems if p.name in rows]
     summary = summarize_rows(ordered)
+    if spec.split == "all":
+        by_split = {}
+        for name in ("dev", "test"):
+            sub = [r for r in ordered if r["split"] == name]
+            if sub:
+                part = summarize_rows(sub)
+                by_split[name] = {k: v for k, v in part.items() if k not in ("curve", "thresholds")}
+        if by_split:
+            summary["by_split"] = by_split
     summary.update(
         method=method,
         protocol=spec.protocol,
+        split=spec.split,
         command=command,
         root=str(spec.root),
         selection=_jsonable(
@@ -874,6 +925,7 @@ def run_bench(
                 "classes": spec.classes,
                 "limit": spec.limit,
                 "per_class": spec.per_class,
+                "split": spec.split,
                 **spec.key(),
             }
         ),

@@ -262,6 +262,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         parts=args.parts,
         split_seed=args.split_seed,
         holes=args.holes,
+        split=args.split,
+        cross_subject=args.cross_subject,
     )
     bar = None
     if not args.quiet:
@@ -296,7 +298,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         if bar is not None:
             bar.close()
     line = (
-        f"{args.protocol} / {args.method} + {cfg.refine.method}: "
+        f"{args.protocol}{'' if args.split == 'all' else f' ({args.split} split)'} / "
+        f"{args.method} + {cfg.refine.method}: "
         f"{summary['n_problems']} problems, mean geodesic error "
         f"{_fmt(summary['mean_geodesic_error'])}, "
         f"<0.05 {_fmt(summary['frac_below_0.05'], '.1%')}, "
@@ -389,6 +392,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_demo)
 
     from .bench import METHODS, PROTOCOLS
+    from .datasets.splits import SPLITS
 
     p = sub.add_parser("bench", help="run a benchmark protocol (resumable, parallel)")
     p.add_argument("protocol", choices=PROTOCOLS)
@@ -405,9 +409,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--per-class", type=int, default=None, help="at most N SHREC'16 partials per class"
     )
-    p.add_argument("--parts", type=int, default=3, help="pieces per multi-part problem")
+    p.add_argument(
+        "--parts",
+        type=int,
+        default=3,
+        help="pieces per multi-part problem (faust-multipart: 1 = one partial fragment)",
+    )
     p.add_argument("--split-seed", type=int, default=0, help="seed of the multi-part split")
     p.add_argument("--holes", type=int, default=0, help="holes per piece (multi-part)")
+    p.add_argument(
+        "--split",
+        choices=SPLITS,
+        default="all",
+        help="SHREC'16 dev split (shapes 1, 2 and odd) or test split (even from 4; all FAUST_r)",
+    )
+    p.add_argument(
+        "--cross-subject",
+        action="store_true",
+        help="faust-multipart: match to scan 10((s+1) mod 10), another subject",
+    )
     p.add_argument("--method", choices=METHODS, default="spfc")
     p.add_argument("--refine", choices=refine_choices, default=None)
     p.add_argument("--config", type=Path, default=None)

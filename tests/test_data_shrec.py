@@ -172,3 +172,26 @@ def test_faust_multipart(faust: FaustR) -> None:
     _check_problem(drop, min_coverage=0.55)
     null_area = drop.full.mass[drop.null_region].sum() / drop.full.area
     assert 0.15 < null_area < 0.35  # one of four area-balanced pieces is missing
+
+
+def test_faust_cross_subject_ground_truth_is_sane(faust: FaustR) -> None:
+    """Scan 1 (subject 0) cut in 3 and matched to scan 10 (subject 1) through the template."""
+    prob = next(faust_multipart(faust, m=3, seed=0, cross_subject=True))
+    assert prob.name == "tr_reg_001_to_tr_reg_010_m3_s0"
+    assert prob.metadata["cross_subject"] and prob.metadata["full_subject"] == 1
+    _check_problem(prob, min_coverage=0.55)
+    rng = np.random.default_rng(0)
+    for part, gt in zip(prob.parts, prob.gts, strict=True):
+        assert gt.coverage < 0.8  # sparse: about 70 % of the vertices (SOURCE.md)
+        # a different body, so not isometric, but mapped edges keep their length on average
+        assert 0.8 < _edge_ratio(part, gt, prob.full) < 1.35
+        shuffled = gt.vertex_map.copy()
+        shuffled[gt.mapped] = rng.permutation(shuffled[gt.mapped])
+        assert _edge_ratio(part, GroundTruth(shuffled), prob.full) > 5
+    # the three pieces cover the whole scan: only sampling gaps could remain null
+    assert prob.full.mass[prob.null_region].sum() / prob.full.area < 0.02
+    single = next(faust_multipart(faust, m=1, seed=0, cross_subject=True))
+    assert single.n_parts == 1 and single.name == "tr_reg_001_to_tr_reg_010_m2_drop1_s0"
+    assert 0.8 < _edge_ratio(single.parts[0], single.gts[0], single.full) < 1.35
+    null_area = single.full.mass[single.null_region].sum() / single.full.area
+    assert 0.35 < null_area < 0.65  # half the body is missing

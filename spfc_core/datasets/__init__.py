@@ -10,6 +10,8 @@ One concept per module; every public name is re-exported here, so
 :mod:`~spfc_core.datasets.layouts`         the SHREC'16 partial and FAUST_r folder layouts
 :mod:`~spfc_core.datasets.multipart`       cutting shapes into pieces, :class:`MultiPartProblem`
                                            and the benchmark problem generators
+:mod:`~spfc_core.datasets.splits`          the evaluation regime: :func:`split_of` says
+                                           whether a problem is in the dev or the test split
 =========================================  ===================================================
 """
 
@@ -35,7 +37,9 @@ from .layouts import FaustR, PartialPair, Shrec16Partial, default_data_root
 from .multipart import (
     MultiPartProblem,
     face_adjacency_graph,
+    faust_cut,
     faust_multipart,
+    faust_problem_name,
     gt_image_region,
     make_multipart,
     piece_faces_submesh,
@@ -43,9 +47,11 @@ from .multipart import (
     shrec16_multipart,
     split_into_pieces,
 )
+from .splits import SPLITS, check_split, select_split, shape_split, split_of
 
 __all__ = [
     "BARY_SUM_TOL",
+    "SPLITS",
     "FaustR",
     "GroundTruth",
     "MultiPartProblem",
@@ -53,7 +59,10 @@ __all__ = [
     "Shrec16Partial",
     "default_data_root",
     "face_adjacency_graph",
+    "check_split",
+    "faust_cut",
     "faust_multipart",
+    "faust_problem_name",
     "file_vertex_count",
     "gt_image_region",
     "load_ground_truth",
@@ -66,8 +75,11 @@ __all__ = [
     "read_mesh_file_faces",
     "read_off_faces",
     "read_vts",
+    "select_split",
+    "shape_split",
     "shrec16_multipart",
     "split_into_pieces",
+    "split_of",
     "vts_map",
     "write_baryc_gt",
     "write_map",

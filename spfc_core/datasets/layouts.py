@@ -202,6 +202,7 @@ class FaustR:
     """
 
     N_PER_SUBJECT = 10
+    N_SUBJECTS = 10
 
     def __init__(self, root: str | Path):
         self.root = Path(root)
@@ -267,6 +268,19 @@ class FaustR:
             ".sym.vts" if sym else ".vts"
         )
         return gt
+
+    def multipart_pairs(self, cross_subject: bool = False) -> list[tuple[int, int]]:
+        """The ``(i, j)`` scan pairs of the FAUST_r multi-part protocols, scan ``i`` being cut.
+
+        Within subject (default): scan ``10 s + 1`` → scan ``10 s`` of every subject ``s``.
+        Cross-subject: scan ``10 s + 1`` → scan ``10 ((s + 1) mod 10)``, another body, as a
+        user's reference model is. Pairs with a scan missing from the folder are left out.
+        """
+        k, n = self.N_PER_SUBJECT, self.N_SUBJECTS
+        subjects = sorted({self.subject(i) for i in self.indices})
+        pairs = [(k * s + 1, k * ((s + 1) % n) if cross_subject else k * s) for s in subjects]
+        have = set(self.indices)
+        return [(i, j) for i, j in pairs if i in have and j in have]
 
     def test_pairs(self) -> list[tuple[int, int]]:
         """Pairs listed in ``test_pairs.txt`` as ``(i, j)`` scan indices."""

@@ -498,6 +498,29 @@ def shrec16_multipart(
         yield prob
 
 
+def faust_cut(m: int, drop_piece: int | None = None) -> tuple[int, int | None]:
+    """How a FAUST_r scan is cut for an ``m``-part problem: ``(pieces, drop_piece)``.
+
+    A whole scan is not a partial shape, so ``m = 1`` (the pairwise variant) cuts the scan in
+    two and drops piece 1, leaving the single partial fragment (about half the body) that
+    ``spfc make-multipart --parts 2 --drop-piece 1`` gives. Other ``m`` are cut as asked.
+    """
+    m = int(m)
+    if m != 1:
+        return m, drop_piece
+    if drop_piece is not None:
+        raise InputError("drop_piece", "the pairwise FAUST_r variant (m = 1) already drops one")
+    return 2, 1
+
+
+def faust_problem_name(i: int, j: int, m: int, seed: int, holes: int = 0) -> str:
+    """Name of the FAUST_r multi-part problem scan ``i`` → scan ``j`` (see :func:`faust_cut`)."""
+    pieces, drop = faust_cut(m)
+    cut = f"m{pieces}" if drop is None else f"m{pieces}_drop{drop}"
+    name = f"{FaustR.name(i)}_to_{FaustR.name(j)}_{cut}_s{seed}"
+    return name + (f"_h{holes}" if holes else "")
+
+
 def faust_multipart(
     root: str | Path | FaustR,
     pairs: Iterable[tuple[int, int]] | None = None,
@@ -505,37 +528,46 @@ def faust_multipart(
     seed: int = 0,
     drop_piece: int | None = None,
     holes: int = 0,
+    cross_subject: bool = False,
 ) -> Iterator[MultiPartProblem]:
     """Multi-part problems from FAUST_r: pieces of scan ``i`` matched to scan ``j``.
 
     Parameters
     ----------
     pairs : iterable of (i, j), optional
-        Default: for each subject ``s``, scan ``10 s + 1`` cut and matched to scan ``10 s``.
+        Default: :meth:`FaustR.multipart_pairs` (for each subject ``s``, scan ``10 s + 1`` cut
+        and matched to scan ``10 s``, or with ``cross_subject`` to scan ``10 ((s + 1) mod 10)``
+        of the next subject).
+    m : int
+        Number of parts; ``1`` is the pairwise variant, one partial fragment (see
+        :func:`faust_cut`).
 
     Notes
     -----
-    The ground truth is sparse (about 70 % of the vertices): unmapped vertices keep ``-1``.
+    The ground truth comes from the template correspondences (``.vts``) and is sparse (about
+    70 % of the vertices): unmapped vertices keep ``-1``.
     """
     ds = root if isinstance(root, FaustR) else FaustR(root)
     if pairs is None:
-        subjects = sorted({ds.subject(i) for i in ds.indices})
-        pairs = [(10 * s + 1, 10 * s) for s in subjects]
+        pairs = ds.multipart_pairs(cross_subject)
+    pieces, drop = faust_cut(m, drop_piece)
     for i, j in pairs:
         src, full = ds.shape(i), ds.shape(j)
         gt = ds.pair_gt(i, j)
+        if drop_piece is None:
+            name = faust_problem_name(i, j, m, seed)
+        else:
+            name = f"{ds.name(i)}_to_{ds.name(j)}_m{m}_s{seed}"
         prob = make_multipart(
-            src,
-            full,
-            gt,
-            m=m,
-            seed=seed,
-            drop_piece=drop_piece,
-            holes=holes,
-            name=f"{ds.name(i)}_to_{ds.name(j)}_m{m}_s{seed}",
+            src, full, gt, m=pieces, seed=seed, drop_piece=drop, holes=holes, name=name
         )
         prob.metadata.update(
-            dataset="faust_r", source_index=int(i), full_index=int(j), subject=ds.subject(i)
+            dataset="faust_r",
+            source_index=int(i),
+            full_index=int(j),
+            subject=ds.subject(i),
+            full_subject=ds.subject(j),
+            cross_subject=ds.subject(i) != ds.subject(j),
         )
         yield prob
 
@@ -543,7 +575,9 @@ def faust_multipart(
 __all__ = [
     "MultiPartProblem",
     "face_adjacency_graph",
+    "faust_cut",
     "faust_multipart",
+    "faust_problem_name",
     "gt_image_region",
     "make_multipart",
     "piece_faces_submesh",
