@@ -123,6 +123,7 @@ def _config_from_args(args: argparse.Namespace):
         cfg.refine.method = args.refine
     if getattr(args, "seed", None) is not None:
         cfg.solver.seed = int(args.seed)
+    cfg.check()
     return cfg
 
 
@@ -216,8 +217,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     from .export import evaluate_result, export_result
 
     t0 = time.perf_counter()
+    cfg = _config_from_args(args)  # a bad config fails before any mesh is read
     problem = load_demo()
-    cfg = _config_from_args(args)
     print(
         f"demo: full {problem.full.n_vertices} vertices, {problem.n_parts} parts "
         f"({', '.join(f'{p.name} {p.n_vertices}' for p in problem.parts)}); "

@@ -9,24 +9,38 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import numbers
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
-
-import numpy as np
+from typing import Any, ClassVar, Literal
 
 from .dataterm import DataTermConfig
-from .errors import InputError
+from .errors import ConfigError, InputError
 from .hamiltonian import HamiltonianConfig
-from .rpmr import RPMRConfig
 from .segmentation import SegmentationConfig
+from .validation import (
+    CheckedConfig,
+    Rule,
+    choice,
+    flag,
+    integer,
+    integers,
+    nested,
+    optional,
+    real,
+    reals,
+)
 from .zoomout import ZoomOutConfig
+
+#: Values of :attr:`RefineConfig.method`: the strategies of :data:`spfc_core.refine.STRATEGIES`.
+REFINE_METHODS = ("regzoomout", "zoomout", "icp", "none")
+
+#: SHOT variants (:func:`spfc_core.descriptors.shot`).
+SHOT_VARIANTS = ("official", "pfm")
 
 
 @dataclass
-class DescriptorConfig:
+class DescriptorConfig(CheckedConfig):
     """Descriptor choice.
 
     Attributes
@@ -46,9 +60,17 @@ class DescriptorConfig:
     shot_variant: Literal["official", "pfm"] = "official"
     wks_energies: int = 100
 
+    RULES: ClassVar[dict[str, Rule]] = {
+        "kind": choice("shot", "wks"),
+        "shot_radius": real(0.0, lo_open=True),
+        "shot_bins": integer(1),
+        "shot_variant": choice(*SHOT_VARIANTS),
+        "wks_energies": integer(2),
+    }
+
 
 @dataclass
-class SolverConfig:
+class SolverConfig(CheckedConfig):
     """Algorithm 1 (alternating Q-step and joint z-step).
 
     Attributes
@@ -170,61 +192,37 @@ class SolverConfig:
     hamiltonian: HamiltonianConfig = field(default_factory=HamiltonianConfig)
     segmentation: SegmentationConfig = field(default_factory=SegmentationConfig)
 
-    def __post_init__(self) -> None:
-        def bad(name: str, rule: str) -> InputError:
-            return InputError(
-                f"SolverConfig.{name}", f"must be {rule}, got {getattr(self, name)!r}"
-            )
-
-        for name, lo in (
-            ("k", 1),
-            ("max_outer", 0),
-            ("z_maxiter", 1),
-            ("proposal_knn", 1),
-            ("proposal_select_k", 1),
-            ("proposal_select_min_parts", 1),
-            ("q_maxiter_warm", 0),
-            ("reloc_rings", 0),
-            ("reloc_zoomout_step", 1),
-        ):
-            value = getattr(self, name)
-            if (
-                isinstance(value, bool)
-                or not isinstance(value, numbers.Integral | np.integer)
-                or value < lo
-            ):
-                raise bad(name, f"an integer >= {lo}")
-        for name in ("gamma1", "tol", "reloc_z"):
-            if not _is_real(getattr(self, name)) or getattr(self, name) < 0:
-                raise bad(name, "a finite number >= 0")
-        for name in ("proposal_heat_t", "init_z", "reloc_heat_t"):
-            if not _is_real(getattr(self, name)) or getattr(self, name) <= 0:
-                raise bad(name, "a finite number > 0")
-        if not _is_real(self.reloc_blend) or not 0 <= self.reloc_blend <= 1:
-            raise bad("reloc_blend", "a number in [0, 1]")
-        if self.init not in ("proposal", "transport", "ones"):
-            raise bad("init", "'proposal', 'transport' or 'ones'")
-        if not isinstance(self.proposal_select, bool | np.bool_):
-            raise bad("proposal_select", "true or false")
-        self.proposal_select = bool(self.proposal_select)
-        knns = self.proposal_select_knn
-        if (
-            not isinstance(knns, list | tuple)
-            or not knns
-            or any(
-                isinstance(v, bool) or not isinstance(v, numbers.Integral) or v < 1 for v in knns
-            )
-        ):
-            raise bad("proposal_select_knn", "a non-empty list of integers >= 1")
-        self.proposal_select_knn = tuple(int(v) for v in knns)
-        times = self.proposal_select_heat_t
-        if (
-            not isinstance(times, list | tuple)
-            or not times
-            or any(not _is_real(v) or v <= 0 for v in times)
-        ):
-            raise bad("proposal_select_heat_t", "a non-empty list of finite numbers > 0")
-        self.proposal_select_heat_t = tuple(float(v) for v in times)
+    RULES: ClassVar[dict[str, Rule]] = {
+        "k": integer(1),
+        "gamma1": real(0.0),
+        "joint": flag(),
+        "max_outer": integer(0),
+        "z_maxiter": integer(1),
+        "tol": real(0.0),
+        "init": choice("proposal", "transport", "ones"),
+        "seed": integer(0),
+        "proposal_knn": integer(1),
+        "proposal_heat_t": real(0.0, lo_open=True),
+        "proposal_select": flag(),
+        "proposal_select_knn": integers(1),
+        "proposal_select_heat_t": reals(0.0),
+        "proposal_select_k": integer(1),
+        "proposal_select_min_parts": integer(1),
+        "init_z": real(0.0, lo_open=True),
+        "q_maxiter_warm": integer(0),
+        "final_q_step": flag(),
+        "relocalise": flag(),
+        "reloc_heat_t": real(0.0, lo_open=True),
+        "reloc_rings": integer(0),
+        "reloc_blend": real(0.0, 1.0),
+        "reloc_zoomout": flag(),
+        "reloc_zoomout_step": integer(1),
+        "reloc_z": real(0.0),
+        "descriptors": nested(DescriptorConfig),
+        "data": nested(DataTermConfig),
+        "hamiltonian": nested(HamiltonianConfig),
+        "segmentation": nested(SegmentationConfig),
+    }
 
 
 def _plain(value: Any) -> Any:
@@ -235,15 +233,8 @@ def _plain(value: Any) -> Any:
     return value
 
 
-def _is_real(value: Any) -> bool:
-    """A finite real number (Python or numpy), not a bool or a string."""
-    if isinstance(value, bool | str | bytes) or not isinstance(value, numbers.Real | np.number):
-        return False
-    return bool(np.isfinite(float(value)))
-
-
 @dataclass
-class RefineConfig:
+class RefineConfig(CheckedConfig):
     """Point-map refinement (paper §4.2).
 
     Attributes
@@ -264,9 +255,17 @@ class RefineConfig:
     icp_iters: int = 20
     zoomout: ZoomOutConfig = field(default_factory=ZoomOutConfig)
 
+    RULES: ClassVar[dict[str, Rule]] = {
+        "method": choice(*REFINE_METHODS),
+        "non_colliding": flag(),
+        "grow_rings": integer(0),
+        "icp_iters": integer(1),
+        "zoomout": nested(ZoomOutConfig),
+    }
+
 
 @dataclass
-class MatchConfig:
+class MatchConfig(CheckedConfig):
     """Everything :func:`spfc_core.pipeline.match` needs.
 
     Attributes
@@ -283,6 +282,12 @@ class MatchConfig:
     solver: SolverConfig = field(default_factory=SolverConfig)
     refine: RefineConfig = field(default_factory=RefineConfig)
     blas_threads: int | None = 1
+
+    RULES: ClassVar[dict[str, Rule]] = {
+        "solver": nested(SolverConfig),
+        "refine": nested(RefineConfig),
+        "blas_threads": optional(integer(1), "the library default"),
+    }
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON/TOML-compatible values (tuples become lists), as :meth:`from_dict` reads."""
@@ -312,34 +317,22 @@ class MatchConfig:
         return cls.from_dict(data, str(p))
 
 
-_NESTED = {
-    "solver": SolverConfig,
-    "refine": RefineConfig,
-    "descriptors": DescriptorConfig,
-    "data": DataTermConfig,
-    "hamiltonian": HamiltonianConfig,
-    "segmentation": SegmentationConfig,
-    "zoomout": ZoomOutConfig,
-    "rpmr": RPMRConfig,
-}
-
-
-def _from_dict(cls: type, data: dict[str, Any], source: str, prefix: str = "") -> Any:
+def _from_dict(cls: type, data: Any, source: str, prefix: str = "") -> Any:
+    """Build config class ``cls`` from a table; errors name ``source`` and the dotted key."""
     if not isinstance(data, dict):
-        raise InputError(source, f"{prefix or 'config'} must be a table, got {type(data).__name__}")
-    names = {f.name: f for f in dataclasses.fields(cls)}
+        where = prefix.rstrip(".") or "config"
+        raise InputError(source, f"{where}: must be a table, got {type(data).__name__}")
+    rules: dict[str, Rule] = cls.RULES
     kwargs = {}
     for key, value in data.items():
         where = f"{prefix}{key}"
-        if key not in names:
+        if key not in rules:
             raise InputError(
-                source, f"unknown config key {where!r}; expected one of " + ", ".join(sorted(names))
+                source, f"unknown config key {where!r}; expected one of " + ", ".join(sorted(rules))
             )
-        if key in _NESTED and dataclasses.is_dataclass(_NESTED[key]):
-            kwargs[key] = _from_dict(_NESTED[key], value, source, where + ".")
-        else:
-            kwargs[key] = value
+        sub = rules[key].config
+        kwargs[key] = value if sub is None else _from_dict(sub, value, source, where + ".")
     try:
         return cls(**kwargs)
-    except (TypeError, ValueError) as exc:
-        raise InputError(source, f"invalid {prefix.rstrip('.') or 'config'}: {exc}") from None
+    except ConfigError as exc:
+        raise ConfigError(prefix + exc.key, exc.reason, source=source) from None

@@ -43,12 +43,14 @@ import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
 from . import stiefel
 from .errors import InputError
+from .validation import CheckedConfig, Rule, flag, integer, real
 
 log = logging.getLogger(__name__)
 
@@ -339,7 +341,7 @@ def shrink_columns(t: NDArray, c: float) -> FloatArray:
 
 
 @dataclass
-class DataTermConfig:
+class DataTermConfig(CheckedConfig):
     """Parameters of the Q-step (MADMM) solver.
 
     Attributes
@@ -378,17 +380,18 @@ class DataTermConfig:
     energy_tol: float = 1e-3
     patience: int = 20
 
-    def __post_init__(self) -> None:
-        if not self.alpha >= 0:
-            raise InputError("alpha", f"must be >= 0, got {self.alpha}")
-        if not self.rho0 > 0:
-            raise InputError("rho0", f"must be > 0, got {self.rho0}")
-        if self.max_outer < 1 or self.inner_iters < 1:
-            raise InputError(
-                "max_outer/inner_iters", f"must be >= 1, got {self.max_outer}/{self.inner_iters}"
-            )
-        if not self.tol > 0:
-            raise InputError("tol", f"must be > 0, got {self.tol}")
+    RULES: ClassVar[dict[str, Rule]] = {
+        "alpha": real(0.0),
+        "rho0": real(0.0, lo_open=True),
+        "max_outer": integer(1),
+        "inner_iters": integer(1),
+        "tol": real(0.0, lo_open=True),
+        "adapt_rho": flag(),
+        "balance_factor": real(1.0),
+        "min_outer": integer(0),
+        "energy_tol": real(0.0),
+        "patience": integer(0),
+    }
 
 
 @dataclass

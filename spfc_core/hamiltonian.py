@@ -69,7 +69,7 @@ import logging
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Literal
+from typing import ClassVar, Literal
 
 import numpy as np
 import scipy.linalg as la
@@ -81,6 +81,7 @@ from scipy.linalg.blas import dsyrk
 
 from .errors import InputError
 from .mesh import Shape
+from .validation import CheckedConfig, Rule, choice, flag, integer, real
 
 log = logging.getLogger(__name__)
 
@@ -92,7 +93,7 @@ _EXACT_SHIFT = -1e-3
 
 
 @dataclass(frozen=True)
-class HamiltonianConfig:
+class HamiltonianConfig(CheckedConfig):
     """Parameters of the Hamiltonian part regulariser.
 
     Parameters
@@ -144,27 +145,23 @@ class HamiltonianConfig:
     sharpness: float = 1.0
     calibrate: bool = False
 
-    def __post_init__(self) -> None:
-        if self.k_h < 1:
-            raise InputError("HamiltonianConfig.k_h", f"must be >= 1, got {self.k_h}")
-        if not (np.isfinite(self.sharpness) and self.sharpness > 0):
-            raise InputError(
-                "HamiltonianConfig.sharpness", f"must be a finite number > 0, got {self.sharpness}"
-            )
-        if not self.tau_factor > 0:
-            raise InputError("HamiltonianConfig.tau_factor", f"must be > 0, got {self.tau_factor}")
-        if self.tau_reference not in ("part", "full"):
-            raise InputError(
-                "HamiltonianConfig.tau_reference",
-                f"must be 'part' or 'full', got {self.tau_reference!r}",
-            )
-        if self.mode not in ("reduced", "exact"):
-            raise InputError(
-                "HamiltonianConfig.mode", f"must be 'reduced' or 'exact', got {self.mode!r}"
-            )
+    RULES: ClassVar[dict[str, Rule]] = {
+        "k_h": integer(1),
+        "tau_factor": real(0.0, lo_open=True),
+        "tau_reference": choice("part", "full"),
+        "basis_size": integer(1),
+        "mode": choice("reduced", "exact"),
+        "exact_tol": real(0.0, lo_open=True),
+        "resolve_band": real(0.0),
+        "min_k_h": integer(0),
+        "sharpness": real(0.0, lo_open=True),
+        "calibrate": flag(),
+    }
+
+    def check_combination(self) -> None:
         if self.mode == "reduced" and self.basis_size < self.k_h:
-            raise InputError(
-                "HamiltonianConfig.basis_size",
+            raise self.bad(
+                "basis_size",
                 f"must be >= k_h = {self.k_h} in reduced mode, got {self.basis_size}",
             )
 

@@ -30,7 +30,7 @@ Two exact backends are provided, both brute force on BLAS:
 from __future__ import annotations
 
 import logging
-from typing import Literal
+from typing import Literal, get_args
 
 import numpy as np
 from numpy.typing import NDArray
@@ -40,6 +40,8 @@ from .errors import InputError
 log = logging.getLogger(__name__)
 
 Backend = Literal["auto", "faiss", "blas", "blas32"]
+#: The backend names (``Backend``'s values).
+BACKENDS: tuple[str, ...] = get_args(Backend)
 
 #: Extra faiss candidates re-ranked in float64.
 RERANK_EXTRA = 4

@@ -148,6 +148,7 @@ def match(
     from .solver import solve
 
     config = config or MatchConfig()
+    config.check()  # fields assigned after construction are checked before any work
     check_problem(full, parts)
     reporter = Reporter(callback, cancel)
     t0 = time.perf_counter()

@@ -40,19 +40,21 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from .errors import Cancelled, InputError
-from .knn import nearest_neighbors
+from .knn import BACKENDS, nearest_neighbors
+from .validation import CheckedConfig, Rule, choice, integer, optional, real
 
 log = logging.getLogger(__name__)
 
 
 @dataclass
-class RPMRConfig:
+class RPMRConfig(CheckedConfig):
     """Parameters of :func:`rpmr_align`.
 
     Attributes
@@ -88,6 +90,18 @@ class RPMRConfig:
     seed: int = 0
     backend: str = "auto"
 
+    RULES: ClassVar[dict[str, Rule]] = {
+        "w": real(0.0, 1.0, hi_open=True),
+        "rho": real(0.0),
+        "max_iter": integer(0),
+        "tol": real(0.0),
+        "knn": integer(1),
+        "knn_every": integer(1),
+        "n_samples": optional(integer(1), "all points"),
+        "seed": integer(0),
+        "backend": choice(*BACKENDS),
+    }
+
 
 @dataclass
 class RPMRInfo:
@@ -117,10 +131,7 @@ def _check_inputs(source, target, evecs_source, evals_source, config):
         raise InputError(
             "rpmr_align", f"evals_source must be (k_r,) = ({ev.shape[1]},), got {la.shape}"
         )
-    if not 0.0 <= config.w < 1.0:
-        raise InputError("RPMRConfig.w", f"outlier weight must be in [0, 1), got {config.w}")
-    if config.rho < 0 or config.knn < 1 or config.max_iter < 0:
-        raise InputError("RPMRConfig", f"need rho >= 0, knn >= 1, max_iter >= 0; got {config}")
+    config.check()  # fields may have been assigned since construction
     for name, a in (("source", s), ("target", t), ("evecs_source", ev), ("evals_source", la)):
         if not np.isfinite(a).all():
             raise InputError("rpmr_align", f"{name} contains NaN or inf")

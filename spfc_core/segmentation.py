@@ -44,12 +44,14 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .errors import InputError
 from .mesh import Shape
+from .validation import CheckedConfig, Rule, real
 
 log = logging.getLogger(__name__)
 
@@ -138,7 +140,7 @@ class MumfordShah:
 
 
 @dataclass(frozen=True)
-class SegmentationConfig:
+class SegmentationConfig(CheckedConfig):
     """Weights and parameters of :class:`SegmentationTerms`.
 
     The defaults are starting values in SPFC's dimensionless units, not tuned; reference
@@ -163,6 +165,14 @@ class SegmentationConfig:
     area_weight: float = 1e2
     ms_sigma: float = 0.2
     ms_delta: float = 1e-6
+
+    RULES: ClassVar[dict[str, Rule]] = {
+        "ms_weight": real(0.0),
+        "partition_weight": real(0.0),
+        "area_weight": real(0.0),
+        "ms_sigma": real(0.0, lo_open=True),
+        "ms_delta": real(0.0),
+    }
 
 
 class SegmentationTerms:

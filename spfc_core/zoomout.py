@@ -41,15 +41,16 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import ClassVar, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .dataterm import estimate_rank  # noqa: F401 (one definition, re-exported)
 from .errors import Cancelled, InputError
-from .knn import nearest_neighbors
+from .knn import BACKENDS, nearest_neighbors
 from .rpmr import RPMRConfig, rpmr_align
+from .validation import CheckedConfig, Rule, choice, flag, integer, nested, optional
 
 log = logging.getLogger(__name__)
 
@@ -58,7 +59,7 @@ _NN_CHUNK_ENTRIES = 1 << 25
 
 
 @dataclass
-class ZoomOutConfig:
+class ZoomOutConfig(CheckedConfig):
     """Parameters of :func:`zoomout`.
 
     Attributes
@@ -127,6 +128,27 @@ class ZoomOutConfig:
     n_extra_final: int = 2
     sampling: Literal["area", "random"] = "area"
     rpmr_steps: int | None = -1
+
+    RULES: ClassVar[dict[str, Rule]] = {
+        "k0": integer(1),
+        "k_end": optional(integer(1), "the estimated rank"),
+        "step": integer(1),
+        "method": choice("regularized", "knn"),
+        "rpmr_every": integer(1),
+        "rpmr_k": integer(1),
+        "rpmr": nested(RPMRConfig),
+        "auto_w": flag(),
+        "k_full_max": optional(integer(1), "no cap"),
+        "n_samples_part": optional(integer(1), "all vertices"),
+        "n_samples_full": optional(integer(1), "all vertices"),
+        "full_every": integer(0),
+        "backend": choice(*BACKENDS),
+        "seed": integer(0),
+        "n_final_full": integer(1),
+        "n_extra_final": integer(0),
+        "sampling": choice("area", "random"),
+        "rpmr_steps": optional(integer(), "every rpmr_every-th step"),
+    }
 
 
 @dataclass

@@ -210,7 +210,7 @@ def test_bad_input_exit_2(small_problem, tmp_path, capsys, case):
         "gt_count": "--gt: got 1 ground-truth files for 2 parts",
         "bad_gt": "bad.map: line 2 is not numeric",
         "config": "cfg.toml: unknown config key 'solverr'",
-        "config_value": "cfg.toml: invalid solver: SolverConfig.gamma1: must be a finite number",
+        "config_value": "cfg.toml: solver.gamma1: must be a finite number >= 0, got -1.0",
         "larger_part": "larger part",
     }[case]
     if case == "missing":

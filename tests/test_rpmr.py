@@ -94,7 +94,11 @@ def test_rpmr_input_errors_and_cancel(synthetic):
         rpmr_align(S["src"], S["target"][:, :15], S["evecs"], S["evals"])
     with pytest.raises(InputError, match="evals_source"):
         rpmr_align(S["src"], S["target"], S["evecs"], S["evals"][:5])
-    with pytest.raises(InputError, match="outlier weight"):
-        rpmr_align(S["src"], S["target"], S["evecs"], S["evals"], RPMRConfig(w=1.0))
+    with pytest.raises(InputError, match=r"RPMRConfig\.w: must be a number in \[0, 1\)"):
+        RPMRConfig(w=1.0)
+    assigned = RPMRConfig()
+    assigned.w = 1.0  # checked again when used
+    with pytest.raises(InputError, match=r"RPMRConfig\.w"):
+        rpmr_align(S["src"], S["target"], S["evecs"], S["evals"], assigned)
     with pytest.raises(Cancelled):
         rpmr_align(S["src"], S["target"], S["evecs"], S["evals"], cancel=lambda: True)
