@@ -1,9 +1,15 @@
-"""Point-map refinement after the solver: Regularized ZoomOut, ZoomOut, ICP or none."""
+"""Point-map refinement after the solver: a table of strategies, one per ``RefineConfig.method``.
+
+Every strategy takes the solver's state, the refinement config and the reporter and returns
+one point map per part; :data:`STRATEGIES` maps the method names to them and :func:`refine`
+looks the configured one up.
+"""
 
 from __future__ import annotations
 
 import dataclasses
 import logging
+from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -13,9 +19,18 @@ from .errors import InputError
 from .knn import nearest_neighbors
 from .progress import Reporter
 from .solver import SolverState
-from .zoomout import zoomout
+from .zoomout import ZoomOut
 
 log = logging.getLogger(__name__)
+
+#: ``strategy(state, config, reporter) -> maps``: one (n_i,) int64 point map per part.
+Strategy = Callable[[SolverState, RefineConfig, Reporter], list[NDArray]]
+
+#: ``refine_part(state, i, target_mask, config, reporter, maps) -> p2p`` of part ``i``;
+#: ``maps`` holds every part's latest map (for progress snapshots).
+PartRefiner = Callable[
+    [SolverState, int, NDArray | None, RefineConfig, Reporter, list[NDArray]], NDArray
+]
 
 
 def target_region(state: SolverState, i: int, rings: int) -> NDArray | None:
@@ -58,49 +73,56 @@ def icp_refine(
     return p2p if targets is None else targets[p2p]
 
 
-def refine(
-    state: SolverState, cfg: RefineConfig, reporter: Reporter | None = None
-) -> list[NDArray]:
-    """Refine every part's point map.
+def each_part(refine_part: PartRefiner) -> Strategy:
+    """A strategy that refines the parts one after another, each within its target region
+    (``non_colliding``: the localised region grown by ``grow_rings`` rings)."""
 
-    Parameters
-    ----------
-    state : SolverState
-    cfg : RefineConfig
-    reporter : Reporter, optional
-
-    Returns
-    -------
-    list of (n_i,) int64 ndarray
-        Point maps part → full (vertex indices of the full shape).
-    """
-    reporter = reporter or Reporter()
-    maps = [p.copy() for p in state.p2p]
-    if cfg.method == "none":
+    def strategy(state: SolverState, cfg: RefineConfig, reporter: Reporter) -> list[NDArray]:
+        maps = [p.copy() for p in state.p2p]
+        for i in range(len(state.parts)):
+            mask = target_region(state, i, cfg.grow_rings) if cfg.non_colliding else None
+            maps[i] = refine_part(state, i, mask, cfg, reporter, maps)
         return maps
-    if cfg.method not in ("regzoomout", "zoomout", "icp"):
-        raise InputError(
-            "refine.method", f"unknown method {cfg.method!r}; use regzoomout, zoomout, icp or none"
-        )
-    k = state.evecs_full.shape[1]
-    zcfg = dataclasses.replace(
-        cfg.zoomout, method="regularized" if cfg.method == "regzoomout" else "knn"
-    )
-    for i, part in enumerate(state.parts):
-        mask = target_region(state, i, cfg.grow_rings) if cfg.non_colliding else None
-        if cfg.method == "icp":
-            maps[i] = icp_refine(
-                state.evecs_parts[i], state.evecs_full, state.Q[i], cfg.icp_iters, mask, reporter
-            )
-            reporter.emit(
-                "zoomout",
-                outer=i + 1,
-                p2p=[m.copy() for m in maps],
-                message=f"ICP part {i + 1}/{len(state.parts)}",
-            )
-            continue
 
-        def cb(info: dict, i: int = i) -> None:
+    return strategy
+
+
+def _icp_part(
+    state: SolverState,
+    i: int,
+    mask: NDArray | None,
+    cfg: RefineConfig,
+    reporter: Reporter,
+    maps: list[NDArray],
+) -> NDArray:
+    p2p = icp_refine(
+        state.evecs_parts[i], state.evecs_full, state.Q[i], cfg.icp_iters, mask, reporter
+    )
+    maps[i] = p2p
+    reporter.emit(
+        "zoomout",
+        outer=i + 1,
+        p2p=[m.copy() for m in maps],
+        message=f"ICP part {i + 1}/{len(state.parts)}",
+    )
+    return p2p
+
+
+def zoomout_part(method: str) -> PartRefiner:
+    """Part refiner by partial ZoomOut with point-map recovery ``method`` (``"regularized"``:
+    alternating with RPMR, ``"knn"``: nearest neighbours only); a snapshot after every step."""
+
+    def refine_part(
+        state: SolverState,
+        i: int,
+        mask: NDArray | None,
+        cfg: RefineConfig,
+        reporter: Reporter,
+        maps: list[NDArray],
+    ) -> NDArray:
+        n_parts = len(state.parts)
+
+        def snapshot(info: dict) -> None:
             maps[i] = info["p2p"]
             reporter.emit(
                 "zoomout",
@@ -109,25 +131,66 @@ def refine(
                 k_part=int(info["k_part"]),
                 k_full=int(info["k_full"]),
                 p2p=[m.copy() for m in maps],
-                message=f"ZoomOut part {i + 1}/{len(state.parts)}: step "
+                message=f"ZoomOut part {i + 1}/{n_parts}: step "
                 f"{int(info['step']) + 1}/{int(info['n_steps'])} "
                 f"({int(info['k_part'])}×{int(info['k_full'])}, "
                 f"{info['method']})",
             )
 
-        res = zoomout(
+        refiner = ZoomOut(dataclasses.replace(cfg.zoomout, method=method))
+        res = refiner(
             state.evecs_parts[i],
-            part.mass,
+            state.parts[i].mass,
             state.evecs_full,
             state.full.mass,
             init_p2p=state.p2p[i],
             r=state.r[i],
-            k=k,
-            config=zcfg,
+            k=state.evecs_full.shape[1],
             target_mask=mask,
-            callback=cb,
+            callback=snapshot,
             cancel=reporter.cancelled,
             evals_part=state.evals_parts[i],
         )
-        maps[i] = res.p2p
-    return maps
+        return res.p2p
+
+    return refine_part
+
+
+def keep_solver_maps(state: SolverState, cfg: RefineConfig, reporter: Reporter) -> list[NDArray]:
+    """The solver's maps unchanged (copies)."""
+    return [p.copy() for p in state.p2p]
+
+
+#: The refinement strategies by :attr:`RefineConfig.method`.
+STRATEGIES: dict[str, Strategy] = {
+    "regzoomout": each_part(zoomout_part("regularized")),
+    "zoomout": each_part(zoomout_part("knn")),
+    "icp": each_part(_icp_part),
+    "none": keep_solver_maps,
+}
+
+
+def refine(
+    state: SolverState, cfg: RefineConfig, reporter: Reporter | None = None
+) -> list[NDArray]:
+    """Refine every part's point map with the strategy ``cfg.method`` names.
+
+    Parameters
+    ----------
+    state : SolverState
+    cfg : RefineConfig
+    reporter : Reporter, optional
+        Receives ``"zoomout"`` snapshots; its cancel flag is polled.
+
+    Returns
+    -------
+    list of (n_i,) int64 ndarray
+        Point maps part → full (vertex indices of the full shape).
+    """
+    strategy = STRATEGIES.get(cfg.method)
+    if strategy is None:
+        raise InputError(
+            "refine.method",
+            f"unknown method {cfg.method!r}; expected one of " + ", ".join(STRATEGIES),
+        )
+    return strategy(state, cfg, reporter or Reporter())

@@ -36,6 +36,7 @@ always receives the latest full-resolution point map.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import time
@@ -284,6 +285,327 @@ def fit_C(
     return np.linalg.solve(G, rhs)
 
 
+@dataclass(frozen=True)
+class _Problem:
+    """Checked inputs of one ZoomOut run (float64 arrays) and what is drawn from them once."""
+
+    evecs_part: NDArray  # (n_x, K_x)
+    mass_part: NDArray  # (n_x,)
+    evecs_full: NDArray  # (n_y, K_y)
+    mass_full: NDArray  # (n_y,)
+    targets: NDArray  # (t,) allowed full vertices
+    evals_part: NDArray  # (>= K_x,) RPMR regulariser weights
+    rpmr: RPMRConfig  # with the outlier weight of this problem
+    rows_part: NDArray | None  # part subsample of the sampled steps (None = all)
+    rows_full: NDArray  # full subsample of the sampled steps (within targets)
+    cancel: Callable[[], bool] | None
+
+
+@dataclass
+class ZoomOutState:
+    """A ZoomOut run between two steps (made by :meth:`ZoomOut.start`).
+
+    Attributes
+    ----------
+    sizes : list of (int, int)
+        ``(k_part, k_full)`` of every planned step: the growth steps, then the extra
+        iterations at the final size.
+    n_grow : int
+        Number of growth steps (the first ``n_grow`` of ``sizes``).
+    step : int
+        Index of the next step.
+    p2p : (n_x,) int64 ndarray
+        Latest full-resolution point map.
+    p2p_step : int
+        Step ``p2p`` was computed at (-1: the start map).
+    history : list of (int, int)
+        ``(k_part, k_full)`` of every step run.
+    done : bool
+        All steps ran, or the extra final iterations reached a fixed point.
+    started : float
+        ``time.perf_counter()`` at the start.
+    """
+
+    sizes: list[tuple[int, int]]
+    n_grow: int
+    step: int
+    p2p: NDArray[np.int64]
+    p2p_step: int
+    history: list[tuple[int, int]]
+    done: bool
+    started: float
+    problem: _Problem = field(repr=False)
+    current: NDArray[np.int64] = field(repr=False)  # map at the current resolution
+    current_rows: NDArray | None = field(default=None, repr=False)  # its part rows (None = all)
+
+
+class ZoomOut:
+    """Partial (regularized) ZoomOut, configured once and run on any number of problems.
+
+    ``ZoomOut(config)(evecs_part, mass_part, evecs_full, mass_full, init_p2p=...)`` runs the
+    whole schedule; :meth:`start`, :meth:`step` and :meth:`result` run it one step at a time
+    (e.g. to show or stop it between steps). :func:`zoomout` is the same as a function.
+
+    Parameters
+    ----------
+    config : ZoomOutConfig, optional
+    """
+
+    def __init__(self, config: ZoomOutConfig | None = None):
+        self.config = config or ZoomOutConfig()
+
+    def __call__(
+        self,
+        evecs_part: NDArray,
+        mass_part: NDArray,
+        evecs_full: NDArray,
+        mass_full: NDArray,
+        init_p2p: NDArray | None = None,
+        init_C: NDArray | None = None,
+        r: float | None = None,
+        k: int = 90,
+        target_mask: NDArray | None = None,
+        callback: Callable[[dict], None] | None = None,
+        cancel: Callable[[], bool] | None = None,
+        evals_part: NDArray | None = None,
+    ) -> ZoomOutResult:
+        """Run every step; the parameters are :func:`zoomout`'s."""
+        state = self.start(
+            evecs_part,
+            mass_part,
+            evecs_full,
+            mass_full,
+            init_p2p=init_p2p,
+            init_C=init_C,
+            r=r,
+            k=k,
+            target_mask=target_mask,
+            cancel=cancel,
+            evals_part=evals_part,
+        )
+        while not state.done:
+            info = self.step(state)
+            if callback is not None:
+                callback(info)
+        return self.result(state)
+
+    def start(
+        self,
+        evecs_part: NDArray,
+        mass_part: NDArray,
+        evecs_full: NDArray,
+        mass_full: NDArray,
+        init_p2p: NDArray | None = None,
+        init_C: NDArray | None = None,
+        r: float | None = None,
+        k: int = 90,
+        target_mask: NDArray | None = None,
+        cancel: Callable[[], bool] | None = None,
+        evals_part: NDArray | None = None,
+    ) -> ZoomOutState:
+        """Check the inputs, plan the schedule, draw the subsamples and build the start map.
+
+        Parameters are :func:`zoomout`'s (without ``config`` and ``callback``).
+
+        Returns
+        -------
+        ZoomOutState
+        """
+        cfg = self.config
+        cfg.check()
+        started = time.perf_counter()
+        ex, mx, ey, my, p2p, C, mask = _check(
+            evecs_part, mass_part, evecs_full, mass_full, init_p2p, init_C, target_mask
+        )
+        n_x, n_y = ex.shape[0], ey.shape[0]
+        targets = np.flatnonzero(mask) if mask is not None else np.arange(n_y)
+        if r is None:
+            r = k * float(mx.sum()) / float(my[targets].sum() if mask is not None else my.sum())
+            log.info("zoomout: r not given; Weyl estimate r = %.1f", r)
+        r = float(np.clip(r, 1.0, k))
+        k_end = int(round(r)) if cfg.k_end is None else int(cfg.k_end)
+        k_end = max(min(k_end, ex.shape[1]), cfg.k0)
+        if cfg.k0 > ex.shape[1]:
+            raise InputError(
+                "evecs_part",
+                f"k0 = {cfg.k0} needs at least that many part eigenvectors, got {ex.shape[1]}",
+            )
+        sizes = schedule(cfg.k0, k_end, cfg.step, r, k, ey.shape[1], cfg.k_full_max)
+        n_grow = len(sizes)
+        sizes = sizes + [sizes[-1]] * cfg.n_extra_final
+        if evals_part is None:
+            lam = np.arange(ex.shape[1], dtype=np.float64)
+        else:
+            lam = np.asarray(evals_part, dtype=np.float64).ravel()
+            if lam.shape[0] < ex.shape[1]:
+                raise InputError("evals_part", f"need ({ex.shape[1]},), got {lam.shape}")
+        rp_cfg = cfg.rpmr
+        if cfg.method == "regularized" and cfg.auto_w:
+            unmatched = 1.0 - float(mx.sum()) / float(my[targets].sum())
+            w = float(np.clip(max(rp_cfg.w, unmatched), 0.0, 0.95))
+            rp_cfg = dataclasses.replace(rp_cfg, w=w)
+        rng = np.random.default_rng(cfg.seed)
+        rows_part = (
+            self._sample(rng, np.arange(n_x), mx, cfg.n_samples_part)
+            if cfg.n_samples_part is not None and n_x > cfg.n_samples_part
+            else None
+        )
+        rows_full = (
+            self._sample(rng, targets, my, cfg.n_samples_full)
+            if cfg.n_samples_full is not None and len(targets) > cfg.n_samples_full
+            else targets
+        )
+        problem = _Problem(ex, mx, ey, my, targets, lam, rp_cfg, rows_part, rows_full, cancel)
+        # The start map, at full resolution.
+        if p2p is None:
+            kp0, kf0 = C.shape
+            p2p = self._recover(problem, C, kp0, kf0, None, targets, False)
+        elif mask is not None and not mask[p2p].all():
+            outside = ~mask[p2p]
+            kp, kf = sizes[0]
+            C0 = fit_C(ex[:, :kp], mx, ey[:, :kf], p2p)
+            p2p = p2p.copy()
+            p2p[outside] = self._recover(
+                problem, C0, kp, kf, np.flatnonzero(outside), targets, False
+            )
+        return ZoomOutState(
+            sizes=sizes,
+            n_grow=n_grow,
+            step=0,
+            p2p=p2p.copy(),
+            p2p_step=-1,
+            history=[],
+            done=False,
+            started=started,
+            problem=problem,
+            current=p2p,
+        )
+
+    def step(self, state: ZoomOutState) -> dict:
+        """Run the next step of ``state`` (in place).
+
+        Returns
+        -------
+        dict
+            What :func:`zoomout`'s callback receives: ``step``, ``n_steps``, ``k_part``,
+            ``k_full``, ``p2p`` (a copy of the latest full-resolution map), ``p2p_step``,
+            ``method`` (``"knn"`` or ``"rpmr"``), ``elapsed``.
+
+        Raises
+        ------
+        Cancelled
+            When the run's cancel flag is set.
+        """
+        if state.done:
+            raise RuntimeError("ZoomOut.step: the run is finished")
+        pb = state.problem
+        i = state.step
+        kp, kf = state.sizes[i]
+        if pb.cancel is not None and pb.cancel():
+            raise Cancelled("zoomout cancelled")
+        ex, ey = pb.evecs_part, pb.evecs_full
+        C = fit_C(ex[:, :kp], pb.mass_part, ey[:, :kf], state.current, state.current_rows)
+        use_rpmr = self.uses_rpmr(i, state.n_grow)
+        if self.full_resolution(i, state.n_grow, pb.rows_part is None):
+            new = self._recover(pb, C, kp, kf, None, pb.targets, use_rpmr)
+            # extra final iterations stop at the fixed point (same map ⇒ same C)
+            converged = (
+                i >= state.n_grow
+                and state.current_rows is None
+                and np.array_equal(new, state.current)
+            )
+            state.current, state.current_rows = new, None
+            state.p2p, state.p2p_step = new, i
+        else:
+            state.current = self._recover(pb, C, kp, kf, pb.rows_part, pb.rows_full, use_rpmr)
+            state.current_rows = pb.rows_part
+            converged = False
+        state.history.append((kp, kf))
+        state.step = i + 1
+        state.done = converged or state.step == len(state.sizes)
+        return {
+            "step": i,
+            "n_steps": len(state.sizes),
+            "k_part": kp,
+            "k_full": kf,
+            "p2p": state.p2p.astype(np.int64, copy=True),
+            "p2p_step": state.p2p_step,
+            "method": "rpmr" if use_rpmr else "knn",
+            "elapsed": time.perf_counter() - state.started,
+        }
+
+    def result(self, state: ZoomOutState) -> ZoomOutResult:
+        """The result of a run: its latest full-resolution map and that map's ``C``."""
+        pb = state.problem
+        kp, kf = state.sizes[-1]
+        C = fit_C(pb.evecs_part[:, :kp], pb.mass_part, pb.evecs_full[:, :kf], state.p2p)
+        return ZoomOutResult(
+            state.p2p.astype(np.int64),
+            C,
+            list(state.history),
+            time.perf_counter() - state.started,
+        )
+
+    def uses_rpmr(self, i: int, n_grow: int) -> bool:
+        """Whether step ``i`` recovers the map by RPMR (``method``, ``rpmr_every``,
+        ``rpmr_steps``); extra final iterations never do."""
+        cfg = self.config
+        if cfg.method != "regularized" or i >= n_grow:
+            return False
+        if cfg.rpmr_steps is not None:
+            if cfg.rpmr_steps >= 0 and i >= cfg.rpmr_steps:
+                return False
+            if cfg.rpmr_steps < 0 and i < n_grow + cfg.rpmr_steps:
+                return False
+        return i % cfg.rpmr_every == cfg.rpmr_every - 1 or cfg.rpmr_every == 1
+
+    def full_resolution(self, i: int, n_grow: int, unsampled: bool) -> bool:
+        """Whether step ``i`` runs on all vertices (the last ``n_final_full`` growth steps,
+        the extra final ones, every ``full_every``-th, or every step without subsampling)."""
+        cfg = self.config
+        return (
+            i >= n_grow - cfg.n_final_full
+            or unsampled
+            or (cfg.full_every > 0 and (i + 1) % cfg.full_every == 0)
+        )
+
+    def _sample(
+        self, rng: np.random.Generator, pool: NDArray, mass: NDArray, n: int
+    ) -> NDArray[np.int64]:
+        """``n`` sorted vertices of ``pool`` without replacement (by area or uniformly)."""
+        p = mass[pool] / mass[pool].sum() if self.config.sampling == "area" else None
+        return np.sort(rng.choice(pool, n, replace=False, p=p))
+
+    def _recover(
+        self,
+        pb: _Problem,
+        C: NDArray,
+        kp: int,
+        kf: int,
+        rows: NDArray | None,
+        candidates: NDArray,
+        use_rpmr: bool,
+    ) -> NDArray[np.int64]:
+        """Point map of part ``rows`` (None = all) onto full ``candidates`` given ``C``."""
+        q = pb.evecs_part[:, :kp] if rows is None else pb.evecs_part[rows, :kp]
+        db = pb.evecs_full[candidates, :kf] @ C.T
+        if use_rpmr:
+            kr = min(self.config.rpmr_k, kp)
+            basis = pb.evecs_part[:, :kr] if rows is None else pb.evecs_part[rows, :kr]
+            idx, _ = rpmr_align(q, db, basis, pb.evals_part[:kr], pb.rpmr, cancel=pb.cancel)
+        else:
+            # Query chunks keep the cancel latency of a full-resolution step short.
+            chunk = max(256, _NN_CHUNK_ENTRIES // max(1, len(db)))
+            idx = np.empty(len(q), dtype=np.int64)
+            for s0 in range(0, len(q), chunk):
+                if pb.cancel is not None and pb.cancel():
+                    raise Cancelled("zoomout cancelled")
+                idx[s0 : s0 + chunk] = nearest_neighbors(
+                    q[s0 : s0 + chunk], db, k=1, backend=self.config.backend
+                )
+        return candidates[idx]
+
+
 def zoomout(
     evecs_part: NDArray,
     mass_part: NDArray,
@@ -300,6 +622,8 @@ def zoomout(
     evals_part: NDArray | None = None,
 ) -> ZoomOutResult:
     """Refine a part → full correspondence by partial (regularized) ZoomOut.
+
+    The function form of :class:`ZoomOut`: ``ZoomOut(config)(...)``.
 
     Parameters
     ----------
@@ -335,152 +659,17 @@ def zoomout(
     -------
     ZoomOutResult
     """
-    cfg = config or ZoomOutConfig()
-    t0 = time.perf_counter()
-    ex, mx, ey, my, p2p, C, mask = _check(
-        evecs_part, mass_part, evecs_full, mass_full, init_p2p, init_C, target_mask
+    return ZoomOut(config)(
+        evecs_part,
+        mass_part,
+        evecs_full,
+        mass_full,
+        init_p2p=init_p2p,
+        init_C=init_C,
+        r=r,
+        k=k,
+        target_mask=target_mask,
+        callback=callback,
+        cancel=cancel,
+        evals_part=evals_part,
     )
-    n_x, n_y = ex.shape[0], ey.shape[0]
-    targets = np.flatnonzero(mask) if mask is not None else np.arange(n_y)
-    if cfg.method not in ("regularized", "knn"):
-        raise InputError(
-            "ZoomOutConfig.method", f"expected 'regularized' or 'knn', got {cfg.method!r}"
-        )
-    if cfg.step < 1 or cfg.k0 < 1:
-        raise InputError("ZoomOutConfig", f"need k0 >= 1 and step >= 1, got {cfg.k0}, {cfg.step}")
-    if r is None:
-        r = k * float(mx.sum()) / float(my[targets].sum() if mask is not None else my.sum())
-        log.info("zoomout: r not given; Weyl estimate r = %.1f", r)
-    r = float(np.clip(r, 1.0, k))
-    k_end = int(round(r)) if cfg.k_end is None else int(cfg.k_end)
-    k_end = max(min(k_end, ex.shape[1]), cfg.k0)
-    if cfg.k0 > ex.shape[1]:
-        raise InputError(
-            "evecs_part",
-            f"k0 = {cfg.k0} needs at least that many part eigenvectors, got {ex.shape[1]}",
-        )
-    sizes = schedule(cfg.k0, k_end, cfg.step, r, k, ey.shape[1], cfg.k_full_max)
-    n_grow = len(sizes)
-    sizes = sizes + [sizes[-1]] * max(0, int(cfg.n_extra_final))
-    if evals_part is None:
-        lam = np.arange(ex.shape[1], dtype=np.float64)
-    else:
-        lam = np.asarray(evals_part, dtype=np.float64).ravel()
-        if lam.shape[0] < ex.shape[1]:
-            raise InputError("evals_part", f"need ({ex.shape[1]},), got {lam.shape}")
-    rp_cfg = cfg.rpmr
-    if cfg.method == "regularized" and cfg.auto_w:
-        unmatched = 1.0 - float(mx.sum()) / float(my[targets].sum())
-        w = float(np.clip(max(rp_cfg.w, unmatched), 0.0, 0.95))
-        rp_cfg = RPMRConfig(**{**rp_cfg.__dict__, "w": w})
-
-    if cfg.sampling not in ("area", "random"):
-        raise InputError(
-            "ZoomOutConfig.sampling", f"expected 'area' or 'random', got {cfg.sampling!r}"
-        )
-    rng = np.random.default_rng(cfg.seed)
-
-    def sample(pool: NDArray, mass: NDArray, n: int) -> NDArray:
-        p = None
-        if cfg.sampling == "area":
-            p = mass[pool] / mass[pool].sum()
-        return np.sort(rng.choice(pool, n, replace=False, p=p))
-
-    xs = (
-        sample(np.arange(n_x), mx, cfg.n_samples_part)
-        if cfg.n_samples_part is not None and n_x > cfg.n_samples_part
-        else None
-    )
-    ys = (
-        sample(targets, my, cfg.n_samples_full)
-        if cfg.n_samples_full is not None and len(targets) > cfg.n_samples_full
-        else targets
-    )
-    n_final_full = max(1, int(cfg.n_final_full))
-
-    def rpmr_at(i: int) -> bool:
-        if cfg.method != "regularized" or cfg.rpmr_every < 1 or i >= n_grow:
-            return False
-        if cfg.rpmr_steps is not None:
-            if cfg.rpmr_steps >= 0 and i >= cfg.rpmr_steps:
-                return False
-            if cfg.rpmr_steps < 0 and i < n_grow + cfg.rpmr_steps:
-                return False
-        return i % cfg.rpmr_every == cfg.rpmr_every - 1 or cfg.rpmr_every == 1
-
-    def recover(
-        Ck: NDArray, kp: int, kf: int, rows: NDArray | None, cand: NDArray, use_rpmr: bool
-    ) -> NDArray:
-        q = ex[:, :kp] if rows is None else ex[rows, :kp]
-        db = ey[cand, :kf] @ Ck.T
-        if use_rpmr:
-            kr = min(cfg.rpmr_k, kp)
-            basis = ex[:, :kr] if rows is None else ex[rows, :kr]
-            idx, _ = rpmr_align(q, db, basis, lam[:kr], rp_cfg, cancel=cancel)
-        else:
-            # Query chunks keep the cancel latency of a full-resolution step short.
-            chunk = max(256, _NN_CHUNK_ENTRIES // max(1, len(db)))
-            idx = np.empty(len(q), dtype=np.int64)
-            for s0 in range(0, len(q), chunk):
-                if cancel is not None and cancel():
-                    raise Cancelled("zoomout cancelled")
-                idx[s0 : s0 + chunk] = nearest_neighbors(
-                    q[s0 : s0 + chunk], db, k=1, backend=cfg.backend
-                )
-        return cand[idx]
-
-    # Initial point map (full resolution).
-    if p2p is None:
-        kp0, kf0 = C.shape
-        p2p = recover(C, kp0, kf0, None, targets, False)
-    elif mask is not None and not mask[p2p].all():
-        bad = ~mask[p2p]
-        kp, kf = sizes[0]
-        C0 = fit_C(ex[:, :kp], mx, ey[:, :kf], p2p)
-        p2p = p2p.copy()
-        p2p[bad] = recover(C0, kp, kf, np.flatnonzero(bad), targets, False)
-    full_p2p = p2p.copy()
-    full_step = -1
-    cur = p2p  # map at the current resolution (all vertices or xs rows)
-    cur_rows: NDArray | None = None
-    history: list[tuple[int, int]] = []
-    n_steps = len(sizes)
-    for i, (kp, kf) in enumerate(sizes):
-        if cancel is not None and cancel():
-            raise Cancelled("zoomout cancelled")
-        C = fit_C(ex[:, :kp], mx, ey[:, :kf], cur, cur_rows)
-        use_rpmr = rpmr_at(i)
-        full_res = (
-            i >= n_grow - n_final_full
-            or xs is None
-            or (cfg.full_every > 0 and (i + 1) % cfg.full_every == 0)
-        )
-        if full_res:
-            new = recover(C, kp, kf, None, targets, use_rpmr)
-            # extra final iterations stop at the fixed point (same map ⇒ same C)
-            converged = i >= n_grow and cur_rows is None and np.array_equal(new, cur)
-            cur, cur_rows = new, None
-            full_p2p, full_step = cur, i
-        else:
-            cur = recover(C, kp, kf, xs, ys, use_rpmr)
-            cur_rows = xs
-            converged = False
-        history.append((kp, kf))
-        if callback is not None:
-            callback(
-                {
-                    "step": i,
-                    "n_steps": n_steps,
-                    "k_part": kp,
-                    "k_full": kf,
-                    "p2p": full_p2p.astype(np.int64, copy=True),
-                    "p2p_step": full_step,
-                    "method": "rpmr" if use_rpmr else "knn",
-                    "elapsed": time.perf_counter() - t0,
-                }
-            )
-        if converged:
-            break
-    kp, kf = sizes[-1]
-    C = fit_C(ex[:, :kp], mx, ey[:, :kf], full_p2p)
-    return ZoomOutResult(full_p2p.astype(np.int64), C, history, time.perf_counter() - t0)

@@ -12,7 +12,7 @@ import pytest
 
 from spfc_core import Cancelled, InputError, Shape, normalize_together
 from spfc_core.knn import nearest_neighbors
-from spfc_core.zoomout import ZoomOutConfig, estimate_rank, fit_C, schedule, zoomout
+from spfc_core.zoomout import ZoomOut, ZoomOutConfig, estimate_rank, fit_C, schedule, zoomout
 
 # ---- fixtures ------------------------------------------------------------------------------
 
@@ -378,3 +378,42 @@ def test_shrec_dog_gt_small_C_refines():
     e0 = np.linalg.norm(V[start] - V[gt], axis=1).mean()
     e1 = np.linalg.norm(V[res.p2p] - V[gt], axis=1).mean()
     assert e1 < 0.7 * e0 and e1 < 0.05
+
+
+def test_zoomout_object_steps_are_the_function(problem):
+    """ZoomOut(config) run step by step, called whole and zoomout() agree exactly."""
+    P = problem
+    cfg = ZoomOutConfig(
+        method="regularized", rpmr_steps=None, k0=6, k_end=14, n_samples_part=200, full_every=3
+    )
+    args = (P["ep"], P["sub"].mass, P["ef"], P["full"].mass)
+    kw = dict(init_p2p=P["gt"].copy(), r=P["r"], k=P["k"], evals_part=P["lp"])
+    snaps = []
+    expected = zoomout(*args, config=cfg, callback=snaps.append, **kw)
+    refiner = ZoomOut(cfg)
+    np.testing.assert_array_equal(refiner(*args, **kw).p2p, expected.p2p)
+    state = refiner.start(*args, **kw)
+    assert state.step == 0 and state.p2p_step == -1 and not state.done
+    infos = []
+    while not state.done:
+        infos.append(refiner.step(state))
+    result = refiner.result(state)
+    np.testing.assert_array_equal(result.p2p, expected.p2p)
+    np.testing.assert_array_equal(result.C, expected.C)
+    assert result.history == expected.history == state.history
+    assert [(i["step"], i["method"], i["p2p_step"]) for i in infos] == [
+        (s["step"], s["method"], s["p2p_step"]) for s in snaps
+    ]
+    assert [refiner.uses_rpmr(i, state.n_grow) for i in range(len(infos))] == [
+        i["method"] == "rpmr" for i in infos
+    ]
+    with pytest.raises(RuntimeError, match="finished"):
+        refiner.step(state)
+
+
+def test_zoomout_object_checks_its_config_when_started(problem):
+    P = problem
+    refiner = ZoomOut(ZoomOutConfig())
+    refiner.config.step = 0  # assigned after construction
+    with pytest.raises(InputError, match=r"ZoomOutConfig\.step: must be an integer >= 1"):
+        refiner.start(P["ep"], P["sub"].mass, P["ef"], P["full"].mass, init_p2p=P["gt"])
