@@ -73,24 +73,20 @@ class DescriptorConfig(CheckedConfig):
 class SolverConfig(CheckedConfig):
     """Algorithm 1 (alternating Q-step and joint z-step).
 
+    The measurements behind the defaults are in BENCHMARKS.md, sections "Localisation" and
+    "shrec16-multipart end to end".
+
     Attributes
     ----------
     k : int
         Number of Laplacian eigenpairs of every shape.
     gamma1 : float
-        Weight of the Hamiltonian part regulariser R_part (0 disables it: "no R_part").
-        Default 1 (the paper's full objective). R_part acts twice: it chooses among region
-        proposals by the exact spectrum of each proposed region (``proposal_select``), and it
-        is the band-limited term of the z-step (:attr:`HamiltonianConfig.resolve_band`). On
-        shrec16-multipart (m = 3, cuts, 16 problems) mean IoU 0.861 with it against 0.856 with
-        γ1 = 0 (better on 9 problems, worse on 2; holes 0.715 / 0.708, not consistent), at
-        about 1.8x the time (15.8 s against 9.0 s per 3-part 10k problem end to end). The z-step
-        term alone is neutral (0.854): from the binary re-localised start the z-step changes
-        no label (0 in 15 of 16 problems, ``energy_history[i]["z_label_changes"]``), and at
-        |z| = 1.5 the paper's potential is dominated by its inside offset
-        (:attr:`HamiltonianConfig.sharpness`). Aligning all k_h = 20 eigenvalues in the
-        K = 200 basis had lowered the IoU (0.827 → 0.793), because small parts' eigenvalues
-        lie outside what the basis resolves (BENCHMARKS.md). Set 0 for speed.
+        Weight of the Hamiltonian part regulariser R_part (0 disables it). Default 1, the
+        paper's full objective. R_part acts twice: it chooses among region proposals by the
+        exact spectrum of each proposed region (``proposal_select``), and it is the
+        band-limited term of the z-step (:attr:`HamiltonianConfig.resolve_band`: small parts'
+        eigenvalues beyond what the reduced basis resolves are left out). It is the costliest
+        term of the solver; set 0 for speed.
     joint : bool
         Solve all parts jointly (partition of unity couples them). False = every part on its own
         (FSPM per part with its own localisation, the paper's baseline).
@@ -117,21 +113,15 @@ class SolverConfig(CheckedConfig):
         ``(knn, heat_t)`` in ``proposal_select_knn × proposal_select_heat_t``, and every part
         keeps the one whose region's Dirichlet spectrum (first ``proposal_select_k``
         eigenvalues) best matches its own, i.e. the smallest R_part of the binary region
-        computed exactly (:func:`spfc_core.proposals.select_regions`). ``gamma1 = 0`` drops it
-        with the rest of R_part. Measured on shrec16-multipart (16 problems, m = 3): initial
-        IoU 0.796 → 0.830, final IoU 0.854 → 0.861, end-to-end error 3.60 → 3.04 ×100. On
-        FAUST_r multi-part (complete, near-isometric pieces) it is worse end to end, 4.53 →
-        5.87 ×100 and IoU 0.882 → 0.877, because two subjects end in flipped maps: set it
-        False for such data.
+        computed exactly (:func:`spfc_core.proposals.select_regions`). Set it False for
+        complete, near-isometric pieces (FAUST_r multi-part), where it led to flipped maps.
     proposal_select_knn : tuple of int
     proposal_select_heat_t : tuple of float
     proposal_select_k : int
     proposal_select_min_parts : int
-        The choice runs only for problems with at least this many parts (default 2). On the 16
-        pairwise SHREC'16 cuts (m = 1) it made the end-to-end error worse, 1.39 → 2.10 ×100
-        (michael shape_2 8.4 → 18.3, cat shape_1 2.1 → 4.0). A piece covering half the shape
-        gives candidate regions that differ little, and the spectrum then picks the smoother
-        one, from which the later steps do worse (BENCHMARKS.md).
+        The choice runs only for problems with at least this many parts (default 2): for one
+        piece covering half the shape the candidate regions differ little, the spectrum picks
+        the smoother one, and the later steps do worse from it.
     init_z : float
         |z| of the binary initial indicators (η = 0.95 / 0.05 for 1.5).
     q_maxiter_warm : int
@@ -150,16 +140,16 @@ class SolverConfig(CheckedConfig):
         Weight of the descriptor-vote density mixed into the map-image density (0 = map only).
     reloc_zoomout : bool
         Upsample each map by a light partial ZoomOut (10 → r_i, subsampled) before taking its
-        image for the re-localisation.
+        image for the re-localisation (the raw nearest-neighbour map is noisy near the
+        part's boundary).
     reloc_zoomout_step : int
         ZoomOut growth step of that upsampling.
     reloc_z : float
         ``> 0``: soft z-step starts: after each re-localisation a vertex's own row starts at
         ``z = reloc_z`` and the other rows share the rest of the partition of unity (0 = the
-        binary ``±init_z`` start, default). From the binary start the z-step changes no label
-        (0 in 15 of 16 shrec16-multipart problems); from ``reloc_z = 0.3`` it changes 12–208
-        per z-step with R_part, and the mean IoU is about the same (0.857 with R_part at
-        sharpness 2, 0.852 without, against 0.854 / 0.856 binary; BENCHMARKS.md).
+        binary ``±init_z`` start, default). From the binary start the z-step changes almost no
+        label (``energy_history[i]["z_label_changes"]``); soft starts let it, at about the same
+        IoU (BENCHMARKS.md, "Why R_part is neutral in the z-step").
     """
 
     k: int = 90
@@ -274,9 +264,8 @@ class MatchConfig(CheckedConfig):
     refine : RefineConfig
     blas_threads : int or None
         BLAS threads during the run (None = leave the library default). One thread by default:
-        on a loaded 2-core machine a multi-threaded BLAS made the solver 4–6× slower
-        (david, 3 parts: 20 s with one thread vs 94 s), and it competes with the app's
-        rendering thread.
+        on a loaded machine a multi-threaded BLAS made the solver several times slower, and it
+        competes with the app's rendering thread.
     """
 
     solver: SolverConfig = field(default_factory=SolverConfig)

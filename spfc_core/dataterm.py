@@ -364,9 +364,8 @@ class DataTermConfig(CheckedConfig):
         Iterations before the stopping tests are used.
     energy_tol, patience : float, int
         Also stop when the best true energy improved by less than ``energy_tol`` (relative) over
-        the last ``patience`` outer iterations (0 disables). MADMM's residuals decay slowly once
-        the L2,1 columns are near zero while the energy no longer moves; on SHREC'16 (dog/3, WKS,
-        oracle η) the energy is within 1 % of its 600-iteration best after 15–27 iterations.
+        the last ``patience`` outer iterations (0 disables): MADMM's residuals decay slowly once
+        the L2,1 columns are near zero while the energy no longer moves.
     """
 
     alpha: float = DEFAULT_ALPHA

@@ -18,7 +18,8 @@ cotangent stiffness, ``S`` lumped mass). The potential is
 
 so ``V ≈ 0`` where the part indicator ``η ≈ 1`` and ``V ≈ τ`` outside (the paper writes
 ``σ(z) = τ η(z)``, which would confine the eigenfunctions to the *complement* of the part when
-``z`` is shared with the indicator; see algorithms.md §6, "Sign pitfall").
+``z`` is shared with the indicator; docs/method-notes.md, "The sign of the localisation
+potential").
 
 Choice of τ
 -----------
@@ -51,16 +52,15 @@ Two solver paths
 In both paths, with ``S``-orthonormal ``ε_j``, ``∂μ_j/∂V_v = S_vv ε_j(v)^2`` (simple eigenvalues),
 and ``dV/dz = -(τ/2)(1 - tanh^2 z)``.
 
-Sharpness and calibration (measured, ``benchmarks/bench_rpart.py``)
--------------------------------------------------------------------
-At a binary indicator ``z = ±1.5`` (the solver's start) ``V = τ(1 − η)`` leaves ``0.05 τ`` inside
-the region, far above the low targets: at the SHREC'16 ground-truth regions μ_1/λ_1 had a median
-of 38, and R was lower at the region grown by 2 rings for 48 of 48 pieces.
-``HamiltonianConfig.sharpness = s`` uses ``V = (τ/2)(1 − tanh(s z))`` (``s = 2``: median
-μ_1/λ_1 2.9, R lowest at the ground truth for 30 of 48; ``s = 3`` prefers a region 2 rings
-smaller). ``HamiltonianConfig.calibrate`` removes the reduced model's Rayleigh–Ritz bias by a
-defect correction at the start of every z-step. Both default to off (the paper's potential):
-neither changed the localisation IoU, because the z-step changes no labels from a binary start.
+Sharpness and calibration
+-------------------------
+At a binary indicator ``z = ±1.5`` (the solver's start) ``V = τ(1 − η)`` still leaves ``0.05 τ``
+inside the region, far above the low targets, so R sees that offset rather than the region.
+``HamiltonianConfig.sharpness = s`` uses ``V = (τ/2)(1 − tanh(s z))`` to push the offset down;
+``HamiltonianConfig.calibrate`` removes the reduced model's Rayleigh–Ritz bias by a defect
+correction at the start of every z-step. Both default to off (the paper's potential): neither
+changed the localisation, because the z-step changes almost no label from a binary start
+(BENCHMARKS.md, "Why R_part is neutral in the z-step"; ``benchmarks/bench_rpart.py``).
 """
 
 from __future__ import annotations
@@ -114,17 +114,15 @@ class HamiltonianConfig(CheckedConfig):
     resolve_band : float
         Reduced path only: align only the part eigenvalues ``λ_j ≤ resolve_band · λ_K(Y)``
         (``0`` = all ``k_h``). Rayleigh–Ritz in ``K`` global eigenfunctions cannot resolve a
-        Hamiltonian confined to a small region: measured on SHREC'16 michael (parts of 4 % of
-        the area, K = 200) the reduced μ_j were 35 %–1000 % above the exact ones once
-        ``λ_j > 0.2 λ_K``, against 1–5 % below ``0.6 λ_K`` on parts of 19 %.
+        Hamiltonian confined to a small region: there the reduced μ_j of the higher
+        eigenvalues lie far above the exact ones.
     min_k_h : int
         A part with fewer resolvable eigenvalues is left unregularised (``R ≡ 0``).
     sharpness : float
         ``s`` in the potential ``V = (τ/2)(1 − tanh(s z))``. With ``s = 1`` the potential
         inside a region at the solver's binary start ``z = init_z = 1.5`` is still
-        ``0.05 τ = 0.4 λ_kh``: every μ_j is shifted by that offset (measured at SHREC'16
-        ground-truth regions: μ_1/λ_1 = 2.5–5), so R_part sees the offset, not the region.
-        ``s = 2`` brings it to ``0.0025 τ``.
+        ``0.05 τ = 0.4 λ_kh``: every μ_j is shifted by that offset, so R_part sees the offset,
+        not the region. ``s = 2`` brings it to ``0.0025 τ``.
     calibrate : bool
         Reduced path only: before every z-step (:meth:`PartRegularizerSet.calibrate`) shift
         each part's targets by the reduced model's error at the current indicator,

@@ -22,9 +22,8 @@ area is below ``area(X_i)`` and the density is above ``min_density``. Unclaimed 
 null segment ``X'_0``. The parts' area constraints make the labels compete for contested
 vertices (e.g. two similar legs), and the null label absorbs what no part explains.
 
-On SHREC'16 cuts (m = 3, 8 classes × 2 shapes) plus the demo, SHOT 352-d: mean IoU of the
-proposal alone 0.79 with ``knn = 3``, ``c_t = 0.01`` (0.35 with ``knn = 1``: a single
-neighbour makes a noisy vote map; 0.72 with ``knn = 10``); see the solver notes.
+A few neighbours per vertex (``knn = 3`` by default) make a denser, less noisy vote map than
+one; many blur the parts into each other (BENCHMARKS.md, "Localisation").
 """
 
 from __future__ import annotations

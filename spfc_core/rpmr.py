@@ -1,7 +1,7 @@
 """Regularized point-wise map recovery (RPMR): EM alignment of spectral embeddings.
 
 Model (Rodolà, Moeller, Cremers 2015/2017, built on coherent point drift; written from the
-mathematics, no reference code exists — see ``algorithms.md`` §8):
+mathematics, as no public implementation exists — docs/method-notes.md, "RPMR"):
 
 * Gaussian centroids ``t_m = s_m + v_m`` at the *source* points (the part), isotropic variance
   ``σ²``, equal mixing weights; the *target* points (the full shape) are the data. A uniform

@@ -5,8 +5,8 @@ with ``η(z) = ½ (tanh z + 1)`` and are scale-invariant by construction (normal
 ``area(Y)`` or ``sqrt(area(Y))`` inside), so one set of weights works in normalised and in TOSCA
 units.
 
-Mumford–Shah (algorithms.md §4)
--------------------------------
+Mumford–Shah (docs/method-notes.md, "Mumford–Shah term")
+--------------------------------------------------------
 PFM/NRP apply the discrete MS functional to the raw variable ``v`` with
 ``η = ½ tanh(6(v - ½)) + ½``. SPFC's variable is ``z = 6(v - ½)``, so we evaluate
 ``MS(z) = MS_PFM(v)`` at ``v = z/6 + ½``: per triangle ``T = (a, b, c)`` with

@@ -4,45 +4,24 @@ Mumford–Shah, partition of unity and area penalties; L-BFGS with analytic grad
 
 Indicators live on the full shape: η(z_i) = ½(tanh z_i + 1), row 0 = null segment X'_0.
 
-Schedule (defaults, :class:`~spfc_core.config.SolverConfig`)
--------------------------------------------------------------
+Schedule (:class:`~spfc_core.config.SolverConfig`)
+-------------------------------------------------
 1. Initial indicators without ground truth: descriptor-vote region proposals
-   (:mod:`spfc_core.proposals`; ``init="proposal"``), binary ±``init_z``. With R_part
-   (``gamma1 > 0``, ``proposal_select``) and at least 2 parts this is a multi-start:
-   proposals for 3 × 3 vote settings (neighbours × heat time), and every part keeps the
-   region whose exact Dirichlet spectrum best matches its own — R_part of the binary region in
-   the limit τ → ∞, where the reduced basis is least accurate
-   (:func:`~spfc_core.proposals.select_regions`).
-2. First Q-step (MADMM, full budget) on the proposal.
-3. ``max_outer`` times: re-localise (the image of each part's current map — nearest
-   neighbour in the Q basis, restricted to its region grown by 3 rings, upsampled by a light
-   partial ZoomOut 10 → r_i — heat-smoothed, competitive area-capped assignment: the sharp
-   version of PFM's "restart the v-step from the transported indicator"), then the joint
-   z-step (L-BFGS-B, ``z_maxiter``; data term, band-limited R_part, segmentation terms), then
-   a warm-started Q-step with ``q_maxiter_warm`` MADMM iterations.
+   (:mod:`spfc_core.proposals`, ``init="proposal"``), binary ±``init_z``. With R_part
+   (``gamma1 > 0``, ``proposal_select``) and at least ``proposal_select_min_parts`` parts this
+   is a multi-start: every part keeps the proposal whose exact Dirichlet spectrum best
+   matches its own (:func:`~spfc_core.proposals.select_regions`).
+2. First Q-step (MADMM, full budget) on those indicators.
+3. ``max_outer`` times: re-localise (the image of each part's current map, restricted to its
+   region grown by ``reloc_rings`` rings, upsampled by a light partial ZoomOut,
+   heat-smoothed, then the same competitive area-capped assignment), the joint z-step
+   (L-BFGS-B, ``z_maxiter``), and a warm-started Q-step (``q_maxiter_warm``).
 
-Why (measured on SHREC'16 cuts m = 3, 8 classes × 2 shapes + the demo; IoU of {η > 0.5}):
-the transported constant function (old default) gave demo IoU ≈ 0.70 and the z-step did not
-move the labels (0 % of the vertices changed label in 30 L-BFGS iterations from a binary
-start: the Mumford–Shah term is a barrier at η = ½ and the data-term gradient is weak).
-Descriptor votes alone: mean IoU 0.79 (knn = 3; 0.35 with knn = 1, 0.72 with knn = 10;
-SHOT radius 0.025 / 0.035 / 0.08 of sqrt(area): 0.72 / 0.76 / 0.77 vs 0.79 at 0.05).
-Re-localising from the point map lifted the hard subset (demo, michael, dog 2, cat 1,
-victoria 2) from 0.63 to 0.68 and the demo from 0.69 to 0.88. Mixing the descriptor-vote
-density into the map density (``reloc_blend`` 0.5) was worse (0.66 on the same subset).
-On the 16 problems (no R_part): re-localising from the ZoomOut-upsampled map instead of the
-raw nearest-neighbour map raised the mean IoU from 0.827 to 0.856 (``reloc_zoomout``); a
-third outer iteration added 0.001 at twice the z-step time. With R_part limited to the
-eigenvalues the reduced basis resolves, ``benchmarks/bench_localization.py`` gives 0.854 with
-R_part and 0.856 without (R_part on all k_h = 20 eigenvalues: 0.820 in the harness).
-From the binary re-localised start the z-step changes no label in 15 of the 16 problems
-(recorded as ``z_label_changes``; a low-frequency update of z changed none), so the labels come
-from the re-localisation. Soft starts (``reloc_z``) let it change labels, at about the same IoU
-(BENCHMARKS.md, "Why R_part is neutral in the z-step"). R_part acts where it can: on the 16
-problems the spectral choice among proposals raised the initial IoU from 0.796 to 0.830
-(victoria shape_2 0.674 → 0.901, dog shape_2 0.609 → 0.762, michael shape_2 0.459 → 0.603;
-losses on cat and david shape_2, where a smoother region matched the spectrum better) and the
-final IoU from 0.856 (γ1 = 0) to 0.861.
+Why re-localise: from a binary start the z-step barely moves the labels (the Mumford–Shah
+term is a barrier at η = ½ and the data-term gradient is weak), so the labels come from the
+images of the maps, as PFM restarts its v-step from the transported indicator. The
+measurements are in BENCHMARKS.md, sections "Localisation" and "Why R_part is neutral in the
+z-step".
 """
 
 from __future__ import annotations

@@ -1,5 +1,9 @@
 """Partial ZoomOut (part → full) with rectangular spectral growth, plain or regularized.
 
+:class:`ZoomOut` is configured once by a :class:`ZoomOutConfig` and runs the whole schedule
+(``__call__``) or one step at a time (:meth:`ZoomOut.start`, :meth:`ZoomOut.step`,
+:meth:`ZoomOut.result`); :func:`zoomout` is its function form.
+
 Conventions
 -----------
 X is the part (``n_x`` vertices, basis ``Φ_X``), Y the full shape (``n_y``, ``Φ_Y``); both
@@ -10,8 +14,9 @@ bases are mass-orthonormal Neumann eigenvectors (:meth:`spfc_core.Shape.eigenpai
   a function ``f = Φ_Y b`` on the full shape to the coefficients ``a ≈ C b`` of its pull-back
   ``f ∘ T`` on the part. From a point map it is the mass-weighted projection
   ``C = Φ_X[:, :k_p]ᵀ S_X Φ_Y[T, :k_f]``. **This is the transpose of PFM/FSPM's convention**
-  (their ``C`` maps part coefficients to full coefficients, ``k_full x k_part``); prefer
-  starting from the recovered point map (``init_p2p``), as ``algorithms.md`` §7.4 recommends.
+  (their ``C`` maps part coefficients to full coefficients, ``k_full x k_part``); start from
+  the recovered point map (``init_p2p``) rather than a transposed ``C``
+  (docs/method-notes.md, "ZoomOut on a part").
 * Point-map recovery: ``T(i) = argmin_j ||Φ_X[i, :k_p] − (Φ_Y[:, :k_f] Cᵀ)[j]||``, i.e. for every
   part vertex the nearest full-shape row (partial → full is well-posed; full → part is not).
   With ``method="regularized"`` every ``rpmr_every``-th step recovers the map by RPMR instead
@@ -19,19 +24,20 @@ bases are mass-orthonormal Neumann eigenvectors (:meth:`spfc_core.Shape.eigenpai
   with an outlier component for unmatched full vertices; the displacement lives in the part's
   first ``rpmr_k`` eigenvectors).
 
-Rectangular growth (``algorithms.md`` §7.3): ``k_part`` grows by ``step`` from ``k0`` to
-``k_end`` and ``k_full = min(K_full, ceil(k_part · k / r))``, ``r`` being the estimated rank of
-the partial functional map at size ``k`` (``r = #{λ_i(X) < λ_k(Y)}``, see :func:`estimate_rank`).
-Square growth makes partial maps worse (``peer-baselines.md``).
+Rectangular growth: ``k_part`` grows by ``step`` from ``k0`` to ``k_end`` and
+``k_full = min(K_full, ceil(k_part · k / r))``, ``r`` being the estimated rank of the partial
+functional map at size ``k`` (``r = #{λ_i(X) < λ_k(Y)}``, see :func:`estimate_rank`). A part
+only sees the low end of the full spectrum, so square growth makes partial maps worse
+(docs/method-notes.md, "ZoomOut on a part").
 
 Speed: growth steps run on an area-weighted subsample of the part's and the full shape's
 vertices (``n_samples_part``, ``n_samples_full``; ``C`` is then the mass-weighted least-squares
 fit on the samples, as in fast ZoomOut); the last ``n_final_full`` growth steps and
-``n_extra_final`` extra iterations at the final size run at full resolution (measured on
-SHREC'16 david_shape_2: a single full-resolution step at the end left 0.25 ×100 mean error vs
-0.13 for full resolution throughout; 2 final + 2 extra full-resolution iterations reach 0.13).
-Nearest neighbours use the certified float32 BLAS backend (:mod:`spfc_core.knn`). The callback
-always receives the latest full-resolution point map.
+``n_extra_final`` extra iterations at the final size run at full resolution, which keeps the
+accuracy close to that of full resolution throughout (variants ``knn`` and ``knn-fullres`` in
+BENCHMARKS.md, "Refinement: partial ZoomOut vs pyFM"). Nearest neighbours use the certified
+float32 BLAS backend (:mod:`spfc_core.knn`). The callback always receives the latest
+full-resolution point map.
 """
 
 from __future__ import annotations
@@ -61,7 +67,7 @@ _NN_CHUNK_ENTRIES = 1 << 25
 
 @dataclass
 class ZoomOutConfig(CheckedConfig):
-    """Parameters of :func:`zoomout`.
+    """Parameters of :class:`ZoomOut` (and :func:`zoomout`).
 
     Attributes
     ----------
@@ -72,8 +78,8 @@ class ZoomOutConfig(CheckedConfig):
     step : int
         Growth of ``k_part`` per step.
     method : {"regularized", "knn"}
-        Point-map recovery: nearest neighbours only (default: measured at least as accurate and
-        3x cheaper), or alternating with RPMR.
+        Point-map recovery: nearest neighbours only (default: as accurate and cheaper), or
+        alternating with RPMR.
     rpmr_every : int
         With ``method="regularized"``, steps ``i`` with ``i % rpmr_every == rpmr_every - 1`` use
         RPMR (the paper alternates the two).
@@ -104,9 +110,9 @@ class ZoomOutConfig(CheckedConfig):
     rpmr_steps : int or None
         With ``method="regularized"``: None = RPMR on every ``rpmr_every``-th step of the whole
         schedule; ``n > 0`` = only among the first ``n`` steps; ``n < 0`` = only among the last
-        ``|n|`` growth steps (before the extra final iterations). Default -1: on SHREC'16 cuts
-        RPMR on every 2nd step was no more accurate than on the last growth step only, at
-        about 3x the CPU (``benchmarks/bench_zoomout.py``).
+        ``|n|`` growth steps (before the extra final iterations). Default -1: RPMR on more
+        steps was no more accurate and costs more (BENCHMARKS.md, "Refinement: partial
+        ZoomOut vs pyFM").
     """
 
     k0: int = 10
