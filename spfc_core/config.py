@@ -9,24 +9,38 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import numbers
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
-
-import numpy as np
+from typing import Any, ClassVar, Literal
 
 from .dataterm import DataTermConfig
-from .errors import InputError
+from .errors import ConfigError, InputError
 from .hamiltonian import HamiltonianConfig
-from .rpmr import RPMRConfig
 from .segmentation import SegmentationConfig
+from .validation import (
+    CheckedConfig,
+    Rule,
+    choice,
+    flag,
+    integer,
+    integers,
+    nested,
+    optional,
+    real,
+    reals,
+)
 from .zoomout import ZoomOutConfig
+
+#: Values of :attr:`RefineConfig.method`: the strategies of :data:`spfc_core.refine.STRATEGIES`.
+REFINE_METHODS = ("regzoomout", "zoomout", "icp", "none")
+
+#: SHOT variants (:func:`spfc_core.descriptors.shot`).
+SHOT_VARIANTS = ("official", "pfm")
 
 
 @dataclass
-class DescriptorConfig:
+class DescriptorConfig(CheckedConfig):
     """Descriptor choice.
 
     Attributes
@@ -46,29 +60,33 @@ class DescriptorConfig:
     shot_variant: Literal["official", "pfm"] = "official"
     wks_energies: int = 100
 
+    RULES: ClassVar[dict[str, Rule]] = {
+        "kind": choice("shot", "wks"),
+        "shot_radius": real(0.0, lo_open=True),
+        "shot_bins": integer(1),
+        "shot_variant": choice(*SHOT_VARIANTS),
+        "wks_energies": integer(2),
+    }
+
 
 @dataclass
-class SolverConfig:
+class SolverConfig(CheckedConfig):
     """Algorithm 1 (alternating Q-step and joint z-step).
+
+    The measurements behind the defaults are in BENCHMARKS.md, sections "Localisation" and
+    "shrec16-multipart end to end".
 
     Attributes
     ----------
     k : int
         Number of Laplacian eigenpairs of every shape.
     gamma1 : float
-        Weight of the Hamiltonian part regulariser R_part (0 disables it: "no R_part").
-        Default 1 (the paper's full objective). R_part acts twice: it chooses among region
-        proposals by the exact spectrum of each proposed region (``proposal_select``), and it
-        is the band-limited term of the z-step (:attr:`HamiltonianConfig.resolve_band`). On
-        shrec16-multipart (m = 3, cuts, 16 problems) mean IoU 0.861 with it against 0.856 with
-        γ1 = 0 (better on 9 problems, worse on 2; holes 0.715 / 0.708, not consistent), at
-        about 1.8x the time (15.8 s against 9.0 s per 3-part 10k problem end to end). The z-step
-        term alone is neutral (0.854): from the binary re-localised start the z-step changes
-        no label (0 in 15 of 16 problems, ``energy_history[i]["z_label_changes"]``), and at
-        |z| = 1.5 the paper's potential is dominated by its inside offset
-        (:attr:`HamiltonianConfig.sharpness`). Aligning all k_h = 20 eigenvalues in the
-        K = 200 basis had lowered the IoU (0.827 → 0.793), because small parts' eigenvalues
-        lie outside what the basis resolves (BENCHMARKS.md). Set 0 for speed.
+        Weight of the Hamiltonian part regulariser R_part (0 disables it). Default 1, the
+        paper's full objective. R_part acts twice: it chooses among region proposals by the
+        exact spectrum of each proposed region (``proposal_select``), and it is the
+        band-limited term of the z-step (:attr:`HamiltonianConfig.resolve_band`: small parts'
+        eigenvalues beyond what the reduced basis resolves are left out). It is the costliest
+        term of the solver; set 0 for speed.
     joint : bool
         Solve all parts jointly (partition of unity couples them). False = every part on its own
         (FSPM per part with its own localisation, the paper's baseline).
@@ -95,21 +113,15 @@ class SolverConfig:
         ``(knn, heat_t)`` in ``proposal_select_knn × proposal_select_heat_t``, and every part
         keeps the one whose region's Dirichlet spectrum (first ``proposal_select_k``
         eigenvalues) best matches its own, i.e. the smallest R_part of the binary region
-        computed exactly (:func:`spfc_core.proposals.select_regions`). ``gamma1 = 0`` drops it
-        with the rest of R_part. Measured on shrec16-multipart (16 problems, m = 3): initial
-        IoU 0.796 → 0.830, final IoU 0.854 → 0.861, end-to-end error 3.60 → 3.04 ×100. On
-        FAUST_r multi-part (complete, near-isometric pieces) it is worse end to end, 4.53 →
-        5.87 ×100 and IoU 0.882 → 0.877, because two subjects end in flipped maps: set it
-        False for such data.
+        computed exactly (:func:`spfc_core.proposals.select_regions`). Set it False for
+        complete, near-isometric pieces (FAUST_r multi-part), where it led to flipped maps.
     proposal_select_knn : tuple of int
     proposal_select_heat_t : tuple of float
     proposal_select_k : int
     proposal_select_min_parts : int
-        The choice runs only for problems with at least this many parts (default 2). On the 16
-        pairwise SHREC'16 cuts (m = 1) it made the end-to-end error worse, 1.39 → 2.10 ×100
-        (michael shape_2 8.4 → 18.3, cat shape_1 2.1 → 4.0). A piece covering half the shape
-        gives candidate regions that differ little, and the spectrum then picks the smoother
-        one, from which the later steps do worse (BENCHMARKS.md).
+        The choice runs only for problems with at least this many parts (default 2): for one
+        piece covering half the shape the candidate regions differ little, the spectrum picks
+        the smoother one, and the later steps do worse from it.
     init_z : float
         |z| of the binary initial indicators (η = 0.95 / 0.05 for 1.5).
     q_maxiter_warm : int
@@ -128,16 +140,16 @@ class SolverConfig:
         Weight of the descriptor-vote density mixed into the map-image density (0 = map only).
     reloc_zoomout : bool
         Upsample each map by a light partial ZoomOut (10 → r_i, subsampled) before taking its
-        image for the re-localisation.
+        image for the re-localisation (the raw nearest-neighbour map is noisy near the
+        part's boundary).
     reloc_zoomout_step : int
         ZoomOut growth step of that upsampling.
     reloc_z : float
         ``> 0``: soft z-step starts: after each re-localisation a vertex's own row starts at
         ``z = reloc_z`` and the other rows share the rest of the partition of unity (0 = the
-        binary ``±init_z`` start, default). From the binary start the z-step changes no label
-        (0 in 15 of 16 shrec16-multipart problems); from ``reloc_z = 0.3`` it changes 12–208
-        per z-step with R_part, and the mean IoU is about the same (0.857 with R_part at
-        sharpness 2, 0.852 without, against 0.854 / 0.856 binary; BENCHMARKS.md).
+        binary ``±init_z`` start, default). From the binary start the z-step changes almost no
+        label (``energy_history[i]["z_label_changes"]``); soft starts let it, at about the same
+        IoU (BENCHMARKS.md, "Why R_part is neutral in the z-step").
     """
 
     k: int = 90
@@ -170,61 +182,37 @@ class SolverConfig:
     hamiltonian: HamiltonianConfig = field(default_factory=HamiltonianConfig)
     segmentation: SegmentationConfig = field(default_factory=SegmentationConfig)
 
-    def __post_init__(self) -> None:
-        def bad(name: str, rule: str) -> InputError:
-            return InputError(
-                f"SolverConfig.{name}", f"must be {rule}, got {getattr(self, name)!r}"
-            )
-
-        for name, lo in (
-            ("k", 1),
-            ("max_outer", 0),
-            ("z_maxiter", 1),
-            ("proposal_knn", 1),
-            ("proposal_select_k", 1),
-            ("proposal_select_min_parts", 1),
-            ("q_maxiter_warm", 0),
-            ("reloc_rings", 0),
-            ("reloc_zoomout_step", 1),
-        ):
-            value = getattr(self, name)
-            if (
-                isinstance(value, bool)
-                or not isinstance(value, numbers.Integral | np.integer)
-                or value < lo
-            ):
-                raise bad(name, f"an integer >= {lo}")
-        for name in ("gamma1", "tol", "reloc_z"):
-            if not _is_real(getattr(self, name)) or getattr(self, name) < 0:
-                raise bad(name, "a finite number >= 0")
-        for name in ("proposal_heat_t", "init_z", "reloc_heat_t"):
-            if not _is_real(getattr(self, name)) or getattr(self, name) <= 0:
-                raise bad(name, "a finite number > 0")
-        if not _is_real(self.reloc_blend) or not 0 <= self.reloc_blend <= 1:
-            raise bad("reloc_blend", "a number in [0, 1]")
-        if self.init not in ("proposal", "transport", "ones"):
-            raise bad("init", "'proposal', 'transport' or 'ones'")
-        if not isinstance(self.proposal_select, bool | np.bool_):
-            raise bad("proposal_select", "true or false")
-        self.proposal_select = bool(self.proposal_select)
-        knns = self.proposal_select_knn
-        if (
-            not isinstance(knns, list | tuple)
-            or not knns
-            or any(
-                isinstance(v, bool) or not isinstance(v, numbers.Integral) or v < 1 for v in knns
-            )
-        ):
-            raise bad("proposal_select_knn", "a non-empty list of integers >= 1")
-        self.proposal_select_knn = tuple(int(v) for v in knns)
-        times = self.proposal_select_heat_t
-        if (
-            not isinstance(times, list | tuple)
-            or not times
-            or any(not _is_real(v) or v <= 0 for v in times)
-        ):
-            raise bad("proposal_select_heat_t", "a non-empty list of finite numbers > 0")
-        self.proposal_select_heat_t = tuple(float(v) for v in times)
+    RULES: ClassVar[dict[str, Rule]] = {
+        "k": integer(1),
+        "gamma1": real(0.0),
+        "joint": flag(),
+        "max_outer": integer(0),
+        "z_maxiter": integer(1),
+        "tol": real(0.0),
+        "init": choice("proposal", "transport", "ones"),
+        "seed": integer(0),
+        "proposal_knn": integer(1),
+        "proposal_heat_t": real(0.0, lo_open=True),
+        "proposal_select": flag(),
+        "proposal_select_knn": integers(1),
+        "proposal_select_heat_t": reals(0.0),
+        "proposal_select_k": integer(1),
+        "proposal_select_min_parts": integer(1),
+        "init_z": real(0.0, lo_open=True),
+        "q_maxiter_warm": integer(0),
+        "final_q_step": flag(),
+        "relocalise": flag(),
+        "reloc_heat_t": real(0.0, lo_open=True),
+        "reloc_rings": integer(0),
+        "reloc_blend": real(0.0, 1.0),
+        "reloc_zoomout": flag(),
+        "reloc_zoomout_step": integer(1),
+        "reloc_z": real(0.0),
+        "descriptors": nested(DescriptorConfig),
+        "data": nested(DataTermConfig),
+        "hamiltonian": nested(HamiltonianConfig),
+        "segmentation": nested(SegmentationConfig),
+    }
 
 
 def _plain(value: Any) -> Any:
@@ -235,15 +223,8 @@ def _plain(value: Any) -> Any:
     return value
 
 
-def _is_real(value: Any) -> bool:
-    """A finite real number (Python or numpy), not a bool or a string."""
-    if isinstance(value, bool | str | bytes) or not isinstance(value, numbers.Real | np.number):
-        return False
-    return bool(np.isfinite(float(value)))
-
-
 @dataclass
-class RefineConfig:
+class RefineConfig(CheckedConfig):
     """Point-map refinement (paper §4.2).
 
     Attributes
@@ -264,9 +245,17 @@ class RefineConfig:
     icp_iters: int = 20
     zoomout: ZoomOutConfig = field(default_factory=ZoomOutConfig)
 
+    RULES: ClassVar[dict[str, Rule]] = {
+        "method": choice(*REFINE_METHODS),
+        "non_colliding": flag(),
+        "grow_rings": integer(0),
+        "icp_iters": integer(1),
+        "zoomout": nested(ZoomOutConfig),
+    }
+
 
 @dataclass
-class MatchConfig:
+class MatchConfig(CheckedConfig):
     """Everything :func:`spfc_core.pipeline.match` needs.
 
     Attributes
@@ -275,14 +264,19 @@ class MatchConfig:
     refine : RefineConfig
     blas_threads : int or None
         BLAS threads during the run (None = leave the library default). One thread by default:
-        on a loaded 2-core machine a multi-threaded BLAS made the solver 4–6× slower
-        (david, 3 parts: 20 s with one thread vs 94 s), and it competes with the app's
-        rendering thread.
+        on a loaded machine a multi-threaded BLAS made the solver several times slower, and it
+        competes with the app's rendering thread.
     """
 
     solver: SolverConfig = field(default_factory=SolverConfig)
     refine: RefineConfig = field(default_factory=RefineConfig)
     blas_threads: int | None = 1
+
+    RULES: ClassVar[dict[str, Rule]] = {
+        "solver": nested(SolverConfig),
+        "refine": nested(RefineConfig),
+        "blas_threads": optional(integer(1), "the library default"),
+    }
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON/TOML-compatible values (tuples become lists), as :meth:`from_dict` reads."""
@@ -312,34 +306,22 @@ class MatchConfig:
         return cls.from_dict(data, str(p))
 
 
-_NESTED = {
-    "solver": SolverConfig,
-    "refine": RefineConfig,
-    "descriptors": DescriptorConfig,
-    "data": DataTermConfig,
-    "hamiltonian": HamiltonianConfig,
-    "segmentation": SegmentationConfig,
-    "zoomout": ZoomOutConfig,
-    "rpmr": RPMRConfig,
-}
-
-
-def _from_dict(cls: type, data: dict[str, Any], source: str, prefix: str = "") -> Any:
+def _from_dict(cls: type, data: Any, source: str, prefix: str = "") -> Any:
+    """Build config class ``cls`` from a table; errors name ``source`` and the dotted key."""
     if not isinstance(data, dict):
-        raise InputError(source, f"{prefix or 'config'} must be a table, got {type(data).__name__}")
-    names = {f.name: f for f in dataclasses.fields(cls)}
+        where = prefix.rstrip(".") or "config"
+        raise InputError(source, f"{where}: must be a table, got {type(data).__name__}")
+    rules: dict[str, Rule] = cls.RULES
     kwargs = {}
     for key, value in data.items():
         where = f"{prefix}{key}"
-        if key not in names:
+        if key not in rules:
             raise InputError(
-                source, f"unknown config key {where!r}; expected one of " + ", ".join(sorted(names))
+                source, f"unknown config key {where!r}; expected one of " + ", ".join(sorted(rules))
             )
-        if key in _NESTED and dataclasses.is_dataclass(_NESTED[key]):
-            kwargs[key] = _from_dict(_NESTED[key], value, source, where + ".")
-        else:
-            kwargs[key] = value
+        sub = rules[key].config
+        kwargs[key] = value if sub is None else _from_dict(sub, value, source, where + ".")
     try:
         return cls(**kwargs)
-    except (TypeError, ValueError) as exc:
-        raise InputError(source, f"invalid {prefix.rstrip('.') or 'config'}: {exc}") from None
+    except ConfigError as exc:
+        raise ConfigError(prefix + exc.key, exc.reason, source=source) from None
