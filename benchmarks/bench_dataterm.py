@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 import spfc_core
-from spfc_core import dataterm, stiefel
+from spfc_core import dataterm, madmm, stiefel
 from spfc_core.mesh import normalize_together
 
 DATA = Path("/work/shared/data/shrec16_partial_train")
@@ -133,9 +133,9 @@ def run_pair(p: dict, alpha: float, cfg_kw: dict) -> list[dict]:
     rows = []
     for eta_name, eta in (("gt", p["eta_gt"]), ("ones", None)):
         b = dataterm.full_coefficients(p["vf"], p["full"].mass, p["g"], eta)
-        cfg = dataterm.DataTermConfig(alpha=alpha, **cfg_kw)
+        cfg = madmm.DataTermConfig(alpha=alpha, **cfg_kw)
         t, c = time.perf_counter(), time.process_time()
-        sol = dataterm.solve_q(a, b, p["ef"], r, cfg)
+        sol = madmm.solve_q(a, b, p["ef"], r, cfg)
         t_solve, t_cpu = time.perf_counter() - t, time.process_time() - c
         q0 = np.eye(K, r)
         res = dict(
@@ -183,8 +183,8 @@ def solver_compare(p: dict, alpha: float) -> dict:
     lam = dataterm.normalized_evals(p["ef"], K)
     wa, bn = a[:r] / s, b / s
     q0 = np.eye(K, r)
-    z = dataterm.shrink_columns(wa - q0.T @ bn, alpha)
-    obj = dataterm.QStepObjective(lam, bn, wa - z, 1.0)
+    z = madmm.shrink_columns(wa - q0.T @ bn, alpha)
+    obj = madmm.QStepObjective(lam, bn, wa - z, 1.0)
     f0 = obj.cost(q0)
     f_star = stiefel.minimize(obj.cost, obj.egrad, q0, max_iter=5000, gtol=1e-10).cost
     manifold = Stiefel(K, r)

@@ -37,8 +37,8 @@ from spfc_core.hamiltonian import (
     HamiltonianConfig,
     PartRegularizer,
     ReducedHamiltonianBasis,
-    localize_by_spectrum,
 )
+from spfc_core.localization import localize_by_spectrum
 from spfc_core.mesh import normalize_together
 from spfc_core.segmentation import MumfordShah
 

@@ -14,9 +14,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar, Literal
 
-from .dataterm import DataTermConfig
 from .errors import ConfigError, InputError
 from .hamiltonian import HamiltonianConfig
+from .madmm import DataTermConfig
 from .segmentation import SegmentationConfig
 from .validation import (
     CheckedConfig,

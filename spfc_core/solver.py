@@ -43,9 +43,9 @@ from .dataterm import (
     functional_map_from_q,
     part_coefficients,
     pointmap_from_q,
-    solve_q,
 )
 from .errors import Cancelled, InputError
+from .madmm import solve_q
 from .mesh import Shape, normalize_together
 from .progress import Reporter
 

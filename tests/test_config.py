@@ -19,9 +19,9 @@ from spfc_core.config import (
     RefineConfig,
     SolverConfig,
 )
-from spfc_core.dataterm import DataTermConfig
 from spfc_core.errors import ConfigError, InputError
 from spfc_core.hamiltonian import HamiltonianConfig
+from spfc_core.madmm import DataTermConfig
 from spfc_core.rpmr import RPMRConfig
 from spfc_core.segmentation import SegmentationConfig
 from spfc_core.validation import CheckedConfig

@@ -7,7 +7,7 @@ import time
 import numpy as np
 import pytest
 
-from spfc_core import dataterm, stiefel
+from spfc_core import dataterm, madmm, stiefel
 from spfc_core.errors import Cancelled, InputError
 
 
@@ -52,7 +52,7 @@ def test_qstep_euclidean_gradient_matches_finite_differences():
     a, b, evals, r, rng = _random_problem(k=14, r=6, d=9)
     lam = dataterm.normalized_evals(evals, 14)
     t = rng.standard_normal((r, 9))
-    obj = dataterm.QStepObjective(lam, b, t, rho=0.7)
+    obj = madmm.QStepObjective(lam, b, t, rho=0.7)
     q = stiefel.random_point(14, r, rng)
     g = obj.egrad(q)
     for _ in range(3):
@@ -117,7 +117,7 @@ def test_eta_gradient_is_finite_at_zero_residual_columns():
 def test_stiefel_cg_stays_on_manifold_and_decreases():
     a, b, evals, r, rng = _random_problem(k=20, r=8, d=15)
     lam = dataterm.normalized_evals(evals, 20)
-    obj = dataterm.QStepObjective(lam, b, a[:r], rho=1.0)
+    obj = madmm.QStepObjective(lam, b, a[:r], rho=1.0)
     q0 = stiefel.random_point(20, r, rng)
     costs = []
     res = stiefel.minimize(
@@ -150,7 +150,7 @@ def test_column_shrinkage_is_the_l21_prox():
     t = rng.standard_normal((6, 40)) * rng.uniform(0.0, 2.0, 40)[None, :]
     t[:, 3] = 0.0
     c = 1.1
-    z = dataterm.shrink_columns(t, c)
+    z = madmm.shrink_columns(t, c)
     nt = np.linalg.norm(t, axis=0)
     nz = np.linalg.norm(z, axis=0)
     small = nt <= c
@@ -177,8 +177,8 @@ def test_madmm_reaches_known_optimum():
     a, b, evals, r, q_star, rng = _known_optimum()
     v = stiefel.project(q_star, rng.standard_normal(q_star.shape))
     q0 = stiefel.retract(q_star, 0.4 * v / np.linalg.norm(v))
-    cfg = dataterm.DataTermConfig(alpha=0.5, rho0=1.0, max_outer=400, inner_iters=20, tol=1e-7)
-    sol = dataterm.solve_q(a, b, evals, r, cfg, Q0=q0)
+    cfg = madmm.DataTermConfig(alpha=0.5, rho0=1.0, max_outer=400, inner_iters=20, tol=1e-7)
+    sol = madmm.solve_q(a, b, evals, r, cfg, Q0=q0)
     e0 = dataterm.q_energy(q0, a, b, evals, r, 0.5)
     assert sol.energy_history[0] == pytest.approx(e0)
     assert sol.energy < 1e-4 * e0
@@ -192,7 +192,7 @@ def test_madmm_reaches_known_optimum():
 
 def test_madmm_energy_decreases_overall():
     a, b, evals, r, _ = _random_problem(k=16, r=6, d=25, seed=7)
-    sol = dataterm.solve_q(a, b, evals, r, dataterm.DataTermConfig(max_outer=80))
+    sol = madmm.solve_q(a, b, evals, r, madmm.DataTermConfig(max_outer=80))
     h = np.asarray(sol.energy_history)
     assert sol.energy == pytest.approx(h.min())
     assert h[-1] < 0.8 * h[0]
@@ -203,10 +203,10 @@ def test_madmm_energy_decreases_overall():
 def test_solution_is_scale_invariant():
     """TOSCA units vs normalised: lengths x c scale A, B by c and eigenvalues by 1/c^2."""
     a, b, evals, r, _ = _random_problem(seed=11)
-    cfg = dataterm.DataTermConfig(max_outer=30)
-    s1 = dataterm.solve_q(a, b, evals, r, cfg)
+    cfg = madmm.DataTermConfig(max_outer=30)
+    s1 = madmm.solve_q(a, b, evals, r, cfg)
     c = 120.0
-    s2 = dataterm.solve_q(c * a, c * b, evals / c**2, r, cfg)
+    s2 = madmm.solve_q(c * a, c * b, evals / c**2, r, cfg)
     assert np.allclose(s1.energy_history, s2.energy_history, rtol=1e-6)
     assert np.allclose(s1.Q, s2.Q, atol=1e-6)
     assert dataterm.q_energy(s1.Q, a, b, evals, r, 0.1) == pytest.approx(
@@ -217,8 +217,8 @@ def test_solution_is_scale_invariant():
 def test_callback_iterations_increase_per_stage():
     a, b, evals, r, _ = _random_problem(seed=2)
     snaps = []
-    cfg = dataterm.DataTermConfig(max_outer=6, inner_iters=3, min_outer=10)
-    sol = dataterm.solve_q(a, b, evals, r, cfg, callback=snaps.append)
+    cfg = madmm.DataTermConfig(max_outer=6, inner_iters=3, min_outer=10)
+    sol = madmm.solve_q(a, b, evals, r, cfg, callback=snaps.append)
     outer = [s for s in snaps if s["stage"] == "q_outer"]
     inner = [s for s in snaps if s["stage"] == "q_inner"]
     assert [s["iteration"] for s in outer] == list(range(1, 7))
@@ -236,25 +236,25 @@ def test_cancel_raises_within_bound():
     a = rng.standard_normal((k, d))
     b = rng.standard_normal((k, d))
     evals = np.sort(rng.uniform(0, 100, k))
-    cfg = dataterm.DataTermConfig(max_outer=100000, tol=1e-14)
+    cfg = madmm.DataTermConfig(max_outer=100000, tol=1e-14)
     t_cancel = time.perf_counter() + 0.3
     with pytest.raises(Cancelled):
-        dataterm.solve_q(a, b, evals, r, cfg, cancel=lambda: time.perf_counter() > t_cancel)
+        madmm.solve_q(a, b, evals, r, cfg, cancel=lambda: time.perf_counter() > t_cancel)
     assert time.perf_counter() - t_cancel < 0.2
 
 
 def test_input_errors_name_shapes():
     a, b, evals, r, _ = _random_problem()
     with pytest.raises(InputError, match=r"\(12, 19\)"):
-        dataterm.solve_q(a, b[:, :19], evals, r)
+        madmm.solve_q(a, b[:, :19], evals, r)
     with pytest.raises(InputError, match="rank"):
-        dataterm.solve_q(a, b, evals, 13)
+        madmm.solve_q(a, b, evals, 13)
     with pytest.raises(InputError, match="eigenvalues"):
-        dataterm.solve_q(a, b, evals[:5], r)
+        madmm.solve_q(a, b, evals[:5], r)
     with pytest.raises(InputError, match="eta"):
         dataterm.full_coefficients(np.ones((5, 3)), np.ones(5), np.ones((5, 2)), np.ones(4))
     with pytest.raises(InputError):
-        dataterm.DataTermConfig(alpha=-1.0)
+        madmm.DataTermConfig(alpha=-1.0)
 
 
 # ---- maps ----------------------------------------------------------------------------------------
@@ -296,12 +296,22 @@ def test_functional_map_from_q():
 
 def test_energy_stagnation_stops_early():
     a, b, evals, r, _ = _random_problem(k=16, r=6, d=25, seed=8)
-    cfg = dataterm.DataTermConfig(max_outer=500, tol=1e-12, energy_tol=1e-2, patience=5)
-    sol = dataterm.solve_q(a, b, evals, r, cfg)
+    cfg = madmm.DataTermConfig(max_outer=500, tol=1e-12, energy_tol=1e-2, patience=5)
+    sol = madmm.solve_q(a, b, evals, r, cfg)
     assert sol.converged and sol.stop_reason == "energy" and sol.n_iter < 500
     h = sol.energy_history
     # The criterion held: the last `patience` iterations improved the best energy by < 1 %.
     assert min(h[: sol.n_iter - 5 + 1]) - sol.energy < 1e-2 * min(h[: sol.n_iter - 5 + 1])
-    full = dataterm.solve_q(a, b, evals, r, dataterm.DataTermConfig(max_outer=500, patience=0))
+    full = madmm.solve_q(a, b, evals, r, madmm.DataTermConfig(max_outer=500, patience=0))
     assert full.stop_reason in ("residuals", "max_outer")
     assert sol.energy <= 1.1 * full.energy
+
+
+def test_q_step_names_are_still_importable_from_dataterm() -> None:
+    for name in ("DataTermConfig", "QSolution", "QStepObjective", "shrink_columns", "solve_q"):
+        assert getattr(dataterm, name) is getattr(madmm, name)
+    from spfc_core.dataterm import DataTermConfig
+
+    assert DataTermConfig is madmm.DataTermConfig
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        dataterm.nope  # noqa: B018

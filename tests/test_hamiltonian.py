@@ -14,10 +14,9 @@ from spfc_core.hamiltonian import (
     PartRegularizer,
     PartRegularizerSet,
     ReducedHamiltonianBasis,
-    bump_starts,
-    localize_by_spectrum,
     region_spectral_mismatch,
 )
+from spfc_core.localization import bump_starts, localize_by_spectrum
 
 
 def grid_shape(
@@ -347,3 +346,16 @@ def test_region_spectral_mismatch_input_errors(full, part) -> None:
         region_spectral_mismatch(full, np.ones(3, dtype=bool), lam)
     with pytest.raises(InputError, match="positive eigenvalues"):
         region_spectral_mismatch(full, np.ones(full.n_vertices, dtype=bool), np.r_[0.0, lam])
+
+
+def test_localization_names_are_still_importable_from_hamiltonian():
+    import spfc_core.hamiltonian as ham
+    import spfc_core.localization as loc
+
+    for name in ("LocalizationResult", "bump_starts", "farthest_point_sampling"):
+        assert getattr(ham, name) is getattr(loc, name)
+    from spfc_core.hamiltonian import localize_by_spectrum as moved
+
+    assert moved is localize_by_spectrum
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        ham.nope  # noqa: B018
