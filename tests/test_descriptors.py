@@ -449,3 +449,10 @@ def test_shot_discriminative_on_shrec16_cut():
         D.wks(evp, vecp, energies=e, sigma=sigma), D.wks(evf, vecf, energies=e, sigma=sigma), gt
     )
     assert np.median(ranks) < 0.3 * n_full
+
+
+def test_spectral_descriptors_are_importable_from_descriptors() -> None:
+    from spfc_core import descriptors, spectral_descriptors
+
+    for name in ("hks", "hks_times", "wks", "wks_energies"):
+        assert getattr(descriptors, name) is getattr(spectral_descriptors, name)
