@@ -13,9 +13,11 @@ Usage::
     OMP_NUM_THREADS=1 python benchmarks/check_results_identical.py --data $SPFC_DATA \\
         --out /tmp/me/after.json --compare /tmp/me/before.json
 
-``--compare`` reports the largest absolute difference of the numbers and every differing map
-hash, and exits with status 1 when a number differs by more than ``--tol`` (default 1e-9) or
-a hash differs.
+``--out`` is rewritten after every problem and a rerun skips the problems it already holds, so
+an interrupted run resumes. ``--compare`` reports the largest absolute difference of the
+numbers and every differing map hash, and exits with status 1 when a number differs by more
+than ``--tol`` (default 1e-9), a hash differs or a problem is missing; ``--no-run`` compares
+two existing files on the problems both hold (while a run is still going).
 """
 
 from __future__ import annotations
@@ -68,9 +70,24 @@ def part_rows(result, evaluation: dict[str, Any]) -> list[dict[str, Any]]:
     return rows
 
 
-def run_all(data: str | None, limit: int | None) -> dict[str, Any]:
-    out: dict[str, Any] = {}
+def _write(path: Path, results: dict[str, Any]) -> None:
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(results, indent=1, sort_keys=True))
+    tmp.replace(path)
+
+
+def run_all(data: str | None, limit: int | None, out: Path) -> dict[str, Any]:
+    """Run the demo, then the dev pairs; ``out`` is rewritten after every problem, and
+    problems already in it are not run again (resume)."""
+    results: dict[str, Any] = json.loads(out.read_text()) if out.is_file() else {}
     config = MatchConfig()
+    if "demo" not in results:
+        demo = load_demo()
+        result = match(demo.full, demo.parts, config)
+        evaluation = evaluate_result(demo.full, demo.parts, result, demo.gts)
+        results["demo"] = part_rows(result, evaluation)
+        _write(out, results)
+    print("demo: " + ", ".join(f"{r['mean_geodesic_error']:.6f}" for r in results["demo"]))
     root = resolve_root("shrec16", data, "--data")
     problems = [
         p
@@ -80,6 +97,8 @@ def run_all(data: str | None, limit: int | None) -> dict[str, Any]:
     if limit is not None:
         problems = problems[:limit]
     for prob in problems:
+        if prob.name in results:
+            continue
         t0 = time.perf_counter()
         lp = load_problem(prob)
         result = match(lp.full, lp.parts, config)
@@ -92,24 +111,26 @@ def run_all(data: str | None, limit: int | None) -> dict[str, Any]:
             evaluator=evaluator_for(lp.full),
             rings=lp.rings,
         )
-        out[prob.name] = part_rows(result, evaluation)
+        results[prob.name] = part_rows(result, evaluation)
+        _write(out, results)
         print(
-            f"{prob.name}: {out[prob.name][0]['mean_geodesic_error']:.6f} "
+            f"{prob.name}: {results[prob.name][0]['mean_geodesic_error']:.6f} "
             f"({time.perf_counter() - t0:.1f} s)",
             flush=True,
         )
-    demo = load_demo()
-    result = match(demo.full, demo.parts, config)
-    out["demo"] = part_rows(result, evaluate_result(demo.full, demo.parts, result, demo.gts))
-    print("demo: " + ", ".join(f"{r['mean_geodesic_error']:.6f}" for r in out["demo"]))
-    return out
+    return results
 
 
-def compare(new: dict[str, Any], old: dict[str, Any], tol: float) -> bool:
-    """Print the differences; True when results are identical within ``tol``."""
+def compare(new: dict[str, Any], old: dict[str, Any], tol: float, common: bool = False) -> bool:
+    """Print the differences; True when results are identical within ``tol``.
+
+    ``common``: compare only the problems both hold (e.g. while one run is still going).
+    """
     ok = True
     worst, where = 0.0, ""
-    for name in sorted(set(old) | set(new)):
+    names = set(old) & set(new) if common else set(old) | set(new)
+    print(f"comparing {len(names)} problems: {', '.join(sorted(names))}")
+    for name in sorted(names):
         if name not in old or name not in new:
             print(f"{name}: only in {'new' if name in new else 'old'} results")
             ok = False
@@ -143,24 +164,33 @@ def compare(new: dict[str, Any], old: dict[str, Any], tol: float) -> bool:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", default=None, help="dataset folder (default: $SPFC_DATA)")
-    ap.add_argument("--out", type=Path, required=True, help="JSON file to write")
+    ap.add_argument("--out", type=Path, help="JSON file to write (resumed when it exists)")
     ap.add_argument("--compare", type=Path, default=None, help="earlier JSON to compare with")
     ap.add_argument("--tol", type=float, default=1e-9)
     ap.add_argument("--limit", type=int, default=None, help="only the first N pairs (debug)")
+    ap.add_argument(
+        "--no-run",
+        action="store_true",
+        help="only compare --out with --compare, on the problems both hold",
+    )
     args = ap.parse_args(argv)
+    if args.out is None:
+        ap.error("--out is required")
     if os.environ.get("OMP_NUM_THREADS") != "1":
-        print("warning: set OMP_NUM_THREADS=1 for reproducible timings", file=sys.stderr)
+        print("warning: set OMP_NUM_THREADS=1 (the baseline was run so)", file=sys.stderr)
     try:
         old = json.loads(args.compare.read_text()) if args.compare else None
-        results = run_all(args.data, args.limit)
+        if args.no_run:
+            results = json.loads(args.out.read_text())
+        else:
+            args.out.parent.mkdir(parents=True, exist_ok=True)
+            results = run_all(args.data, args.limit, args.out)
     except (InputError, OSError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(results, indent=1, sort_keys=True))
     if old is None:
         return 0
-    return 0 if compare(results, old, args.tol) else 1
+    return 0 if compare(results, old, args.tol, common=args.no_run) else 1
 
 
 if __name__ == "__main__":
