@@ -85,8 +85,8 @@ class SolverConfig(CheckedConfig):
         paper's full objective. R_part acts twice: it chooses among region proposals by the
         exact spectrum of each proposed region (``proposal_select``), and it is the
         band-limited term of the z-step (:attr:`HamiltonianConfig.resolve_band`: small parts'
-        eigenvalues beyond what the reduced basis resolves are left out). It is the costliest
-        term of the solver; set 0 for speed.
+        eigenvalues beyond what the reduced basis resolves are left out). It adds to the
+        solver's time (BENCHMARKS.md, "Localisation"); set 0 for speed.
     joint : bool
         Solve all parts jointly (partition of unity couples them). False = every part on its own
         (FSPM per part with its own localisation, the paper's baseline).
