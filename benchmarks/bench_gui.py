@@ -8,12 +8,12 @@ Usage (needs a display; on a headless machine wrap it)::
 Default: a 10,242-vertex icosphere (full) and 3 caps of it (parts), a history of ``--frames``
 η frames (3 parts × n_full, float16) plus 20 ZoomOut map frames, then the time of one
 animation frame in each mode (η; colour transfer; texture transfer), as shown by the app's
-:class:`~spfc_gui.display.Display` with rendering included (median over ``--repeat`` frames).
+:class:`~spfc_gui._qt.display.Display` with rendering included (median over ``--repeat`` frames).
 ``--no-culling`` turns off the back-face culling of closed shapes (the full view) for an A/B.
 ``--views native|opengl`` picks the 3D views' widget (``SPFC_GUI_VIEWS``; default: the app's).
 
 A frame is timed until its pixels are on the X server: the frame is drawn
-(:meth:`~spfc_gui.display.Display.show_frame`), Qt's pending events run (``processEvents``:
+(:meth:`~spfc_gui._qt.display.Display.show_frame`), Qt's pending events run (``processEvents``:
 for ``opengl`` views the paint that blits VTK's framebuffer and composites the whole window,
 whose buffer swap sends the image), then ``XSync`` on each native view's own X connection
 (returns once the X server has handled VTK's swap, which on Mesa's software GL is an image
@@ -28,7 +28,7 @@ and to the first η frame shown, the child's start-up time, and the time from a 
 worker's end (``--cancel-after S``: cancel S seconds after the first η frame instead).
 ``--gaps`` lists every gap longer than ``--gap-ms`` (100) with the GUI thread's and the GUI
 process's CPU time in it, the garbage collections over 10 ms, and the duration of each step
-of showing the end of the run (:class:`~spfc_gui.steps.StepQueue`, one per event-loop turn).
+of showing the end of the run (:class:`~spfc_gui._qt.steps.StepQueue`, one per event-loop turn).
 """
 
 from __future__ import annotations
@@ -65,8 +65,8 @@ def _window(full, parts, settings_path: str):
     from PySide6.QtCore import QSettings
     from PySide6.QtWidgets import QApplication
 
-    from spfc_gui.main_window import MainWindow
-    from spfc_gui.model import ProblemModel
+    from spfc_gui._qt.main_window import MainWindow
+    from spfc_gui.components import ProblemModel
 
     app = QApplication.instance() or QApplication([])
     model = ProblemModel()
@@ -94,7 +94,7 @@ def _fill_history(window, full, parts, n_frames: int) -> None:
 
 def _on_screen(app, window) -> None:
     """Return once what was drawn is on the X server (see the module docstring)."""
-    from spfc_gui.native_view import x_sync
+    from spfc_gui._qt.native_view import x_sync
 
     app.processEvents()
     displays = {v.plotter.x_display_address() for v in window.shape_views if v.native}
@@ -160,7 +160,7 @@ def bench_match(args) -> None:
     from spfc_core.datasets import load_ground_truth
     from spfc_core.demo import demo_paths
     from spfc_core.pipeline import fast_test_config
-    from spfc_gui.model import load_shapes
+    from spfc_gui.components import load_shapes
 
     full_p, part_ps, gt_ps = demo_paths()
     shapes, _ = load_shapes([full_p, *part_ps])
@@ -200,7 +200,7 @@ def bench_match(args) -> None:
     if args.in_process:
         import functools
 
-        import spfc_gui.main_window as mw
+        import spfc_gui._qt.run_controller as mw
 
         mw.MatchWorker = functools.partial(mw.MatchWorker, in_process=True)
     first: dict[str, float] = {}

@@ -195,8 +195,8 @@ def _run(args: argparse.Namespace, paths: list[Path]) -> int:
     from PySide6.QtCore import QTimer
     from PySide6.QtWidgets import QApplication
 
-    from .main_window import MainWindow
-    from .model import ProblemModel, load_shapes
+    from ._qt.main_window import MainWindow
+    from .components import ProblemModel, load_shapes
 
     app = QApplication.instance() or QApplication([sys.argv[0] if sys.argv else "spfc-gui"])
     app.setApplicationName("SPFC")

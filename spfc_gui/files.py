@@ -1,18 +1,29 @@
-"""File helpers of the GUI: atomic writes, recent problems, ground-truth pairing (no VTK)."""
+"""File helpers of the GUI: atomic writes, recent problems, ground-truth pairing (no Qt, no VTK).
+
+The recent-problems list is kept in any settings store with ``value(key, default)`` and
+``setValue(key, value)`` (the app passes a ``QSettings``).
+"""
 
 from __future__ import annotations
 
 import json
 from collections.abc import Callable, Sequence
 from pathlib import Path
-
-from PySide6.QtCore import QSettings
+from typing import Any, Protocol
 
 from spfc_core.fileio import atomic_write_path
 
 MESH_SUFFIXES = (".off", ".ply", ".obj", ".stl")
 GT_SUFFIXES = (".map", ".baryc_gt", ".baryc_gt_sym")
 MAX_RECENT = 8
+
+
+class SettingsStore(Protocol):
+    """What the recent list needs of a settings store (``QSettings`` has it)."""
+
+    def value(self, key: str, default: Any = ...) -> Any: ...
+
+    def setValue(self, key: str, value: Any) -> None: ...  # noqa: N802 (QSettings' name)
 
 
 def _suffix(path: str | Path) -> str:
@@ -73,7 +84,7 @@ def atomic_write(path: str | Path, write: Callable[[Path], None]) -> Path:
 # ---- recent problems -------------------------------------------------------------------------
 
 
-def recent_problems(settings: QSettings) -> list[dict]:
+def recent_problems(settings: SettingsStore) -> list[dict]:
     """Recent problems, newest first: dicts with ``full``, ``parts``, ``gts`` (paths)."""
     raw = settings.value("recent/problems", "[]")
     try:
@@ -84,7 +95,7 @@ def recent_problems(settings: QSettings) -> list[dict]:
 
 
 def add_recent(
-    settings: QSettings, full: str, parts: Sequence[str], gts: Sequence[str | None] = ()
+    settings: SettingsStore, full: str, parts: Sequence[str], gts: Sequence[str | None] = ()
 ) -> None:
     """Put a problem at the top of the recent list (deduplicated, at most :data:`MAX_RECENT`)."""
     entry = {

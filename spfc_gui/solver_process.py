@@ -2,7 +2,7 @@
 
 The GUI process keeps its GIL for the GUI thread: :class:`SolverProcess` starts
 ``python -c "from spfc_gui.solver_process import child_main; child_main()"`` and talks to it
-over pipes, and :class:`~spfc_gui.worker.MatchWorker` (a ``QThread``) turns the messages into
+over pipes, and :class:`~spfc_gui._qt.worker.MatchWorker` (a ``QThread``) turns the messages into
 signals. This module imports only the standard library, numpy and ``spfc_core``
 (``spfc_gui/__init__.py`` imports nothing), so the child never loads PySide6 or VTK; the child
 reports the GUI modules it has loaded and a test checks the list is empty.

@@ -20,11 +20,11 @@ from PySide6.QtWidgets import QFileDialog, QMessageBox
 
 from spfc_core import load_mesh
 from spfc_gui import palette
+from spfc_gui._qt.main_window import MainWindow
+from spfc_gui._qt.params import SETTINGS_ENV
+from spfc_gui._qt.views import VIEW_BACKEND_ENV, VIEW_BACKENDS
 from spfc_gui.app import build_parser, find_demo, main
-from spfc_gui.main_window import MainWindow
-from spfc_gui.model import ProblemModel, load_shapes
-from spfc_gui.params import SETTINGS_ENV
-from spfc_gui.views import VIEW_BACKEND_ENV, VIEW_BACKENDS
+from spfc_gui.components import ProblemModel, load_shapes
 
 from .meshgen import icosphere, write_off
 
@@ -153,15 +153,18 @@ def test_palette_colours_are_distinct() -> None:
         palette.part_color(-1)
 
 
-def test_model_signals(qtbot, small_problem) -> None:
+def test_model_events(small_problem) -> None:
     full_path, part_paths = small_problem
     shapes, _ = load_shapes([full_path, *part_paths])
     model = ProblemModel()
-    with qtbot.waitSignal(model.full_changed) as sig:
-        model.set_full(shapes[0])
-    assert sig.args == [shapes[0]]
-    with qtbot.waitSignals([model.parts_changed, model.changed]):
-        model.add_parts(shapes[1:])
+    seen: list[tuple] = []
+    model.full_changed.connect(lambda s: seen.append(("full", s)))
+    model.parts_changed.connect(lambda s: seen.append(("parts", s)))
+    model.changed.connect(lambda: seen.append(("changed",)))
+    model.set_full(shapes[0])
+    assert seen == [("full", shapes[0]), ("changed",)]
+    model.add_parts(shapes[1:])
+    assert seen[2:] == [("parts", shapes[1:]), ("changed",)]
     assert model.parts == tuple(shapes[1:])
     assert f"{shapes[0].n_vertices:,} vertices" in model.summary()
 
@@ -188,7 +191,7 @@ def test_window_shows_one_view_per_shape(qtbot, small_problem) -> None:
 
 def test_back_face_culling_only_for_closed_outward_shapes() -> None:
     from spfc_core import Shape
-    from spfc_gui.views import is_closed_outward
+    from spfc_gui._qt.views import is_closed_outward
 
     sphere = icosphere(2)
     assert is_closed_outward(sphere)
@@ -287,7 +290,7 @@ def test_right_click_picks_the_visible_vertex(qtbot, small_problem, backend, mon
     center = QPoint(widget.width() // 2, widget.height() // 2)
     QTest.mouseClick(widget, Qt.MouseButton.RightButton, Qt.KeyboardModifier.NoModifier, center)
     qtbot.waitUntil(lambda: window.last_pick is not None, timeout=5000)
-    vertex = window.last_pick["full_vertex"]
+    vertex = window.last_pick.full_vertex
     assert vertex is not None and view.marked_vertex == vertex
     # the sphere is centred at the origin: the picked vertex faces the camera
     cam = view.camera

@@ -29,18 +29,18 @@ from spfc_core.datasets import GroundTruth, read_map
 from spfc_core.errors import MeshWarning
 from spfc_core.pipeline import fast_test_config
 from spfc_gui import coloring
-from spfc_gui import main_window as main_window_module
+from spfc_gui._qt import run_controller as run_controller_module
+from spfc_gui._qt.main_window import MainWindow
+from spfc_gui._qt.params import PARAMS, SETTINGS_ENV, ParametersPanel, get_field
+from spfc_gui._qt.worker import CANCEL_KILL_S, MatchWorker, start_worker
 from spfc_gui.app import find_demo
-from spfc_gui.history import History
-from spfc_gui.main_window import MainWindow
-from spfc_gui.params import PARAMS, SETTINGS_ENV, ParametersPanel, get_field
+from spfc_gui.components import History
 from spfc_gui.solver_process import (
     SnapshotThrottle,
     run_match,
     shape_from_dict,
     shape_to_dict,
 )
-from spfc_gui.worker import CANCEL_KILL_S, MatchWorker, start_worker
 
 from .meshgen import icosphere, write_off
 from .test_gui_basic import PNG_MAGIC, _assert_not_blank, _foreground, _to_array, _view_pixels
@@ -275,7 +275,7 @@ def test_iou_table_and_error_curve(demo_run) -> None:
     window, _ = demo_run
     table, report = window.iou_table, window.model.report
     n = window.model.n_parts
-    assert table.rowCount() == n + 1
+    assert table.rowCount() == n + 2
     for r in range(n):
         assert table.cell_text(r, 0) == window.model.parts[r].name
         iou = float(table.cell_text(r, 1))
@@ -284,7 +284,15 @@ def test_iou_table_and_error_curve(demo_run) -> None:
         assert float(table.cell_text(r, 2)) == pytest.approx(
             report["parts"][r]["mean_geodesic_error"], abs=1e-3
         )
-    assert table.cell_text(n, 0) == "mean"
+    # the pooled row is what `spfc match` prints as "all parts"; the mean weighs parts equally
+    assert table.cell_text(n, 0) == "all points (pooled)"
+    assert float(table.cell_text(n, 2)) == pytest.approx(
+        report["all"]["mean_geodesic_error"], abs=1e-3
+    )
+    assert table.cell_text(n + 1, 0) == "mean over parts"
+    part_means = [report["parts"][r]["mean_geodesic_error"] for r in range(n)]
+    assert float(table.cell_text(n + 1, 2)) == pytest.approx(np.mean(part_means), abs=1e-3)
+    assert float(table.cell_text(n + 1, 1)) == pytest.approx(report["all"]["mean_iou"], abs=1e-3)
     assert window.error_curve.n_curves == n
     assert window.inspection_dock.isEnabled()
 
@@ -323,16 +331,17 @@ def test_picking_part_and_full_vertices(demo_run) -> None:
     vertex = part_view.pick_point(np.array(part_view.mesh.points[j]))
     assert vertex == j
     target = int(result.parts[1].p2p[j])
-    assert window.last_pick == {"part": 1, "part_vertex": j, "full_vertex": target}
+    pick = window.last_pick
+    assert (pick.on, pick.part, pick.part_vertex, pick.full_vertex) == ("part", 1, j, target)
     assert window.full_view.marked_vertex == target and part_view.marked_vertex == j
     assert "→ full vertex" in window.statusBar().currentMessage()
     info = window.full_view.pick_point(np.array(window.full_view.mesh.points[target]))
     assert info == target
     pick = window.last_pick
-    assert pick["full_vertex"] == target and pick["part"] is not None
-    matched = result.parts[pick["part"]].p2p[pick["part_vertex"]]
+    assert pick.full_vertex == target and pick.part is not None
+    matched = result.parts[pick.part].p2p[pick.part_vertex]
     assert np.allclose(window.model.full.vertices[matched], window.model.full.vertices[target])
-    assert pick["segment"] == int(result.labels[target])
+    assert pick.segment == int(result.labels[target])
 
 
 def test_camera_link_and_reset(demo_run) -> None:
@@ -491,12 +500,14 @@ def _window_showing_a_finished_run(
     """A demo window handed a finished run as its worker would (result, then the thread's
     end), with the list its ``run_ended`` signal appends to."""
     window = _demo_window(tmp_path)
+    run = window.app_model.run
+    run.start(None)
     if history is not None:
-        window.history = history
+        run.set_history(history)
     ended: list[str] = []
     window.run_ended.connect(ended.append)
-    window._on_run_finished(output)
-    window._on_thread_finished()
+    window.runner._on_finished(output)
+    window.runner.thread_finished.emit()
     return window, ended
 
 
@@ -509,7 +520,7 @@ def test_the_end_of_a_run_is_shown_in_short_steps(demo_run, tmp_path) -> None:
     _wait(lambda: ended, 30, "the run to end")
     assert ended == ["finished"] and not window.steps.busy and not window.is_running
     assert window.model.result is rec.output.result
-    assert window.iou_table.rowCount() == window.model.n_parts + 1
+    assert window.iou_table.rowCount() == window.model.n_parts + 2
     assert window.match_button.isEnabled()
     names = [name for name, _ in window.steps.timings]
     assert names[:3] == ["result", "result texts", "last frame"] and names[-1] == "end of run"
@@ -552,7 +563,7 @@ def test_match_while_the_end_of_a_run_is_shown(demo_run, tmp_path) -> None:
 def _inject_child_setup(monkeypatch, setup) -> None:
     """The window's next worker runs ``setup`` in its solver child before the match."""
     monkeypatch.setattr(
-        main_window_module, "MatchWorker", functools.partial(MatchWorker, child_setup=setup)
+        run_controller_module, "MatchWorker", functools.partial(MatchWorker, child_setup=setup)
     )
 
 

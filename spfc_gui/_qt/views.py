@@ -22,7 +22,7 @@ from PySide6.QtWidgets import QFrame, QGridLayout, QLabel, QVBoxLayout, QWidget
 
 from spfc_core import Shape
 
-from . import coloring, palette
+from .. import coloring, palette
 
 MESH_ACTOR = "shape"
 """Actor name of the shape's surface in its plotter."""
@@ -34,7 +34,7 @@ VIEW_BACKEND_ENV = "SPFC_GUI_VIEWS"
 """Environment variable choosing the 3D views' widget: ``native`` or ``opengl``."""
 
 VIEW_BACKENDS = ("native", "opengl")
-"""``native``: :class:`~spfc_gui.native_view.NativeInteractor`, VTK draws into a native child
+"""``native``: :class:`~spfc_gui._qt.native_view.NativeInteractor`, VTK draws into a native child
 window (the default on X11: no whole-window composition per frame, see that module).
 ``opengl``: pyvistaqt's ``QtInteractor``, a ``QOpenGLWidget`` that Qt composites (works on
 every platform, Wayland included)."""

@@ -29,7 +29,7 @@ from spfc_core import Cancelled, Shape
 from spfc_core.config import MatchConfig
 from spfc_core.datasets import GroundTruth
 
-from .solver_process import (
+from ..solver_process import (
     PartEvaluation,
     RunOutput,
     SolverProcess,

@@ -1,9 +1,9 @@
 """What the views show: η frames, colour / texture transfer, TP/FP/FN and error heat maps.
 
-:class:`Display` turns a recorded :class:`~spfc_gui.history.Frame` (or the final evaluation)
-into per-vertex colours or texture coordinates and writes them into the views (GUI thread).
-Views whose content did not change are not re-rendered, so an η frame renders only the full
-shape.
+:class:`Display` turns a recorded :class:`~spfc_gui.components.history.Frame` (or the final
+evaluation) into per-vertex colours or texture coordinates and writes them into the views
+(GUI thread). Views whose content did not change are not re-rendered, so an η frame renders
+only the full shape.
 """
 
 from __future__ import annotations
@@ -18,8 +18,8 @@ from numpy.typing import NDArray
 
 from spfc_core import Shape
 
-from . import coloring
-from .history import Frame, History
+from .. import coloring
+from ..components.history import Frame, History
 from .views import ShapeView
 
 TRANSFERS = ("colour", "texture")
@@ -203,7 +203,7 @@ class Display:
 
 def _confusion_in_part_colours(preds, gts, idx, only) -> NDArray[np.uint8]:
     """:func:`coloring.confusion_colors` with TP in the colour of the original part index."""
-    from . import palette
+    from .. import palette
 
     rgb = coloring.confusion_colors(preds, gts, only)
     # confusion_colors colours TP by position; recolour by the real part index

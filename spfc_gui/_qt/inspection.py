@@ -1,4 +1,5 @@
-"""Inspection widgets shown when ground truth is loaded: IoU table and cumulative error curve."""
+"""Inspection widgets shown when ground truth is loaded: IoU table, cumulative error curve and
+the legends of the inspection display modes."""
 
 from __future__ import annotations
 
@@ -19,11 +20,17 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from . import palette
+from .. import coloring, palette
+from ..components.inspection import MEAN_LABEL, InspectionRow
 
 log = logging.getLogger(__name__)
 
 COLUMNS = ("Part", "IoU", "Mean err.", "≤ 0.05", "≤ 0.075")
+
+SUMMARY_TOOLTIPS = {
+    "pooled": "Every evaluated point of every part counts once (as `spfc match` reports)",
+    "mean": "Mean of the per-part values: every part counts the same",
+}
 
 CURVE_DPI = 90
 """Dots per inch of the error-curve figure (at device pixel ratio 1)."""
@@ -39,7 +46,8 @@ def _fmt(x: float, pct: bool = False) -> str:
 
 
 class IouTable(QTableWidget):
-    """One row per part (IoU, mean geodesic error, fractions below 0.05 and 0.075), then the mean.
+    """One row per evaluated part (IoU, mean geodesic error, fractions below 0.05 and 0.075),
+    then the pooled row and the mean over parts (:func:`~spfc_gui.components.inspection_rows`).
 
     Parameters
     ----------
@@ -53,24 +61,23 @@ class IouTable(QTableWidget):
         self.horizontalHeader().setSectionResizeMode(QHeaderView.ResizeMode.Stretch)
         self.setEditTriggers(QTableWidget.EditTrigger.NoEditTriggers)
         self.setAlternatingRowColors(True)
+        self.rows: list[InspectionRow] = []
 
-    def set_rows(self, names: Sequence[str], evaluation: Sequence) -> None:
-        """Fill from :class:`~spfc_gui.worker.PartEvaluation` entries (``None`` = no GT)."""
-        rows = [(n, e) for n, e in zip(names, evaluation, strict=True) if e is not None]
-        self.setRowCount(len(rows) + (1 if rows else 0))
-        values = []
-        for r, (name, ev) in enumerate(rows):
-            s = ev.summary
-            v = (ev.iou, s["mean_geodesic_error"], s["frac_below_0.05"], s["frac_below_0.075"])
-            values.append(v)
-            self._set_row(r, name, v)
-        if rows:
-            self._set_row(len(rows), "mean", tuple(np.nanmean(np.array(values), axis=0)))
-
-    def _set_row(self, r: int, name: str, v: tuple) -> None:
-        texts = (name, _fmt(v[0]), _fmt(v[1]), _fmt(v[2], True), _fmt(v[3], True))
-        for c, text in enumerate(texts):
-            self.setItem(r, c, QTableWidgetItem(text))
+    def set_rows(self, rows: Sequence[InspectionRow]) -> None:
+        """Show these rows (summary rows in italics, with a tooltip saying what they mean)."""
+        self.rows = list(rows)
+        self.setRowCount(len(self.rows))
+        for r, row in enumerate(self.rows):
+            v = row.values
+            texts = (row.label, _fmt(v[0]), _fmt(v[1]), _fmt(v[2], True), _fmt(v[3], True))
+            for c, text in enumerate(texts):
+                item = QTableWidgetItem(text)
+                if row.kind != "part":
+                    font = item.font()
+                    font.setItalic(True)
+                    item.setFont(font)
+                    item.setToolTip(SUMMARY_TOOLTIPS[row.kind])
+                self.setItem(r, c, item)
 
     def cell_text(self, row: int, col: int) -> str:
         """Text of one cell ("" when empty)."""
@@ -103,7 +110,7 @@ def render_curves(
         ax.plot(thresholds, c, color=palette.part_color(i), lw=1.5, label=name)
         drawn.append(c)
     if len(drawn) > 1:
-        ax.plot(thresholds, np.nanmean(drawn, axis=0), "k--", lw=1.2, label="mean")
+        ax.plot(thresholds, np.nanmean(drawn, axis=0), "k--", lw=1.2, label=MEAN_LABEL)
     ax.set_xlim(0, float(thresholds[-1]) if len(thresholds) else 0.25)
     ax.set_ylim(0, 1)
     ax.set_xlabel("geodesic error", fontsize=8)
@@ -260,3 +267,40 @@ def _executor() -> ThreadPoolExecutor:
     if _EXECUTOR is None:
         _EXECUTOR = ThreadPoolExecutor(max_workers=1, thread_name_prefix="spfc-figures")
     return _EXECUTOR
+
+
+# ---- legends of the display modes ------------------------------------------------------------
+
+
+def _swatch(color: str, text: str) -> str:
+    return f'<span style="color:{color}">&#9632;</span>&nbsp;{text}'
+
+
+def legend_tpfpfn() -> str:
+    """Rich text legend of the TP / FP / FN mode."""
+    c = coloring.TP_FP_FN_COLORS
+    return " &nbsp; ".join(
+        [
+            _swatch(palette.part_color(0), "TP (part colour)"),
+            _swatch(c["FP"], "FP"),
+            _swatch(c["FN"], "FN"),
+            _swatch(c["TN"], "TN"),
+        ]
+    )
+
+
+def legend_error() -> str:
+    """Rich text legend of the geodesic-error heat map."""
+    from matplotlib import colormaps
+
+    cm = colormaps["inferno"]
+    cells = "".join(
+        f'<span style="color:#{_hex_rgb(r, g, b)}">&#9608;</span>'
+        for r, g, b, _ in (cm(s) for s in np.linspace(0, 1, 6))
+    )
+    return f"geodesic error: 0 {cells} ≥ {coloring.ERROR_VMAX:g} &nbsp; (grey: no ground truth)"
+
+
+def _hex_rgb(r: float, g: float, b: float) -> str:
+    """``rrggbb`` hex digits of an RGB colour with components in [0, 1]."""
+    return f"{int(255 * r):02x}{int(255 * g):02x}{int(255 * b):02x}"

@@ -17,8 +17,8 @@ the app uses (``add_mesh``, ``render``, ``camera``, picking, ``screenshot``), li
 
 Limits: it needs a platform where a Qt window id is a window VTK can render into: X11 (xcb),
 and, untested here, Windows and macOS. Not Wayland, not Qt's ``offscreen`` platform (see
-:func:`spfc_gui.views.view_backend`). ``QWidget.grab()`` of a parent cannot see what VTK drew
-(it was never in Qt's backing store): :meth:`spfc_gui.main_window.MainWindow.grab` paints each
+:func:`spfc_gui._qt.views.view_backend`). ``QWidget.grab()`` of a parent cannot see what VTK drew
+(it was never in Qt's backing store): :meth:`spfc_gui._qt.main_window.MainWindow.grab` paints each
 view's own VTK screenshot over the grab.
 
 All methods must run in the GUI thread.

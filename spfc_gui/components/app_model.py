@@ -1,0 +1,55 @@
+"""The whole state of the app, as plain Python objects (no Qt): :class:`AppModel`.
+
+It composes the models of :mod:`spfc_gui.components` and keeps them consistent: a new
+problem forgets the run's frames and the pick, a result (or its loss) switches the inspection
+modes on (or off). The Qt window observes it and calls it; a test can drive it with no
+display at all.
+"""
+
+from __future__ import annotations
+
+from .display_mode import DisplayModel
+from .picks import PickModel
+from .problem import ProblemModel
+from .run import RunModel
+
+
+class AppModel:
+    """Problem, run, pick and display state of one window.
+
+    Parameters
+    ----------
+    problem : ProblemModel, optional
+        The problem to start with (a new empty one by default).
+
+    Attributes
+    ----------
+    problem : ProblemModel
+    run : RunModel
+    picks : PickModel
+    display : DisplayModel
+    """
+
+    def __init__(self, problem: ProblemModel | None = None) -> None:
+        self.problem = problem if problem is not None else ProblemModel()
+        self.run = RunModel()
+        self.picks = PickModel(self.problem)
+        self.display = DisplayModel()
+        self.problem.full_changed.connect(self._problem_changed)
+        self.problem.parts_changed.connect(self._problem_changed)
+        self.problem.result_changed.connect(self._result_changed)
+        self.problem.gts_changed.connect(self._result_changed)
+        self._result_changed()
+
+    def _problem_changed(self, *_args) -> None:
+        self.run.reset()
+        self.picks.clear()
+        if self.display.only_part is not None and self.display.only_part >= self.problem.n_parts:
+            self.display.set_only_part(None)
+
+    def _result_changed(self, *_args) -> None:
+        self.display.set_evaluated(self.problem.is_evaluated)
+
+    def can_change_problem(self) -> bool:
+        """False while a run is on (its result would not belong to the new problem)."""
+        return not self.run.is_running
