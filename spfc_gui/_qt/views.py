@@ -16,7 +16,7 @@ from html import escape
 
 import numpy as np
 import pyvista as pv
-from PySide6.QtCore import Qt, QTimer
+from PySide6.QtCore import QEvent, Qt, QTimer
 from PySide6.QtGui import QGuiApplication
 from PySide6.QtWidgets import QFrame, QGridLayout, QLabel, QVBoxLayout, QWidget
 
@@ -38,6 +38,9 @@ VIEW_BACKENDS = ("native", "opengl")
 window (the default on X11: no whole-window composition per frame, see that module).
 ``opengl``: pyvistaqt's ``QtInteractor``, a ``QOpenGLWidget`` that Qt composites (works on
 every platform, Wayland included)."""
+
+FIT_MARGIN = 0.05
+"""Space left around a fitted shape, as a fraction of its bounding sphere's radius."""
 
 NATIVE_PLATFORMS = ("xcb",)
 """Qt platforms where ``native`` is the default (the only one tested)."""
@@ -73,6 +76,29 @@ def make_plotter(parent: QWidget, backend: str | None = None):
         plotter = QtInteractor(parent, auto_update=False, multi_samples=0, lighting="none")
     plotter.add_light(pv.Light(light_type="headlight", intensity=1.0))
     return plotter
+
+
+def fit_distance(
+    radius: float, view_angle: float, aspect: float, margin: float = FIT_MARGIN
+) -> float:
+    """Camera distance at which a sphere of ``radius`` fills the view, with ``margin``.
+
+    The sphere must fit the narrower of the two view angles: ``view_angle`` (degrees) is the
+    vertical one (VTK's default), the horizontal one follows from ``aspect`` = width / height.
+    A sphere looks the same from every direction, so a view fitted this way keeps its shape
+    inside whatever way it is turned (linked cameras included).
+    """
+    half_v = math.radians(view_angle) / 2
+    half_h = math.atan(math.tan(half_v) * max(aspect, 1e-6))
+    return radius * (1 + margin) / math.sin(min(half_v, half_h))
+
+
+def bounding_sphere(vertices: np.ndarray) -> tuple[np.ndarray, float]:
+    """Centre (of the bounding box) and radius of a sphere around ``vertices`` ``(n, 3)``."""
+    lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+    center = (lo + hi) / 2
+    radius = float(np.sqrt(((vertices - center) ** 2).sum(axis=1).max())) if len(vertices) else 0
+    return center, max(radius, 1e-9)
 
 
 def shape_to_polydata(shape: Shape) -> pv.PolyData:
@@ -145,6 +171,7 @@ class ShapeView(QFrame):
         self.mode = "rgb"
         self.culling = False
         self.marked_vertex: int | None = None
+        self._camera_aspect: float | None = None  # width / height the camera was fitted for
         self._texture: pv.Texture | None = None
         self._texture_source: pv.Texture | None = None
         self._placeholder = placeholder
@@ -160,6 +187,7 @@ class ShapeView(QFrame):
         layout.setSpacing(2)
         layout.addWidget(self.title)
         layout.addWidget(self.plotter.interactor, stretch=1)
+        self.plotter.interactor.installEventFilter(self)
         self._show_placeholder()
 
     # ---- content -------------------------------------------------------------------------
@@ -307,10 +335,52 @@ class ShapeView(QFrame):
         return self.plotter.renderer.camera
 
     def reset_view(self) -> None:
-        """Isometric camera fitted to the shape; renders."""
+        """Isometric camera fitted to the shape (:meth:`fit_camera`); renders."""
         self.plotter.view_isometric(render=False)
-        self.plotter.reset_camera(render=False)
+        self.fit_camera()
         self.render()
+
+    def fit_camera(self) -> None:
+        """Aim at the shape's bounding sphere from the current direction, at the distance
+        where it fits the view's narrower side (:func:`fit_distance`). Does not render."""
+        if self.shape is None:
+            self.plotter.reset_camera(render=False)
+            return
+        center, radius = bounding_sphere(np.asarray(self.shape.vertices, dtype=np.float64))
+        cam = self.camera
+        direction = np.subtract(cam.position, cam.focal_point)
+        direction /= max(float(np.linalg.norm(direction)), 1e-12)
+        self._camera_aspect = self._aspect()
+        distance = fit_distance(radius, cam.view_angle, self._camera_aspect)
+        cam.focal_point = tuple(center)
+        cam.position = tuple(center + distance * direction)
+        self.plotter.renderer.ResetCameraClippingRange()
+
+    def _aspect(self, size=None) -> float:
+        """Width / height of the 3D area (of ``size`` when given)."""
+        size = self.plotter.interactor.size() if size is None else size
+        return max(size.width(), 1) / max(size.height(), 1)
+
+    def eventFilter(self, watched, event) -> bool:  # noqa: N802 (Qt name)
+        """When the 3D area changes shape, keep the camera's distance in the same ratio to
+        the fitted distance (a fitted shape stays fitted, a zoom stays a zoom)."""
+        if watched is self.plotter.interactor and event.type() == QEvent.Type.Resize:
+            aspect = self._aspect(event.size())
+            if self.shape is not None and self._camera_aspect is not None:
+                self._rescale_distance(self._camera_aspect, aspect)
+            self._camera_aspect = aspect
+        return False
+
+    def _rescale_distance(self, old_aspect: float, new_aspect: float) -> None:
+        cam = self.camera
+        ratio = fit_distance(1.0, cam.view_angle, new_aspect) / fit_distance(
+            1.0, cam.view_angle, old_aspect
+        )
+        if abs(ratio - 1) < 1e-9:
+            return
+        focal = np.asarray(cam.focal_point)
+        cam.position = tuple(focal + ratio * (np.asarray(cam.position) - focal))
+        self.plotter.renderer.ResetCameraClippingRange()
 
     def render(self) -> None:
         """Render now (GUI thread only)."""
