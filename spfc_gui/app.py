@@ -22,6 +22,12 @@ from pathlib import Path
 from spfc_core import InputError, MeshError
 
 EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
+EXIT_INTERRUPTED = 130
+"""Exit code after Ctrl-C (128 + SIGINT, as shells report it)."""
+
+SIGNAL_POLL_MS = 200
+"""Qt's event loop runs C++ code: Python handles a signal only when it next runs some Python,
+so a timer wakes it this often (Ctrl-C takes effect within this time)."""
 
 SHOW_MODES = ("eta", "colour", "texture", "tpfpfn", "error")
 
@@ -175,7 +181,9 @@ def main(argv: list[str] | None = None) -> int:
     -------
     int
         0 on success, 1 when no window can be shown or the screenshot fails, 2 for bad input
-        files in ``--quit`` mode (the message goes to stderr).
+        files in ``--quit`` mode (the message goes to stderr), 130 after Ctrl-C (the window
+        is closed as by its Quit action: a running match is cancelled, its solver process
+        ended; no traceback).
     """
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -188,18 +196,84 @@ def main(argv: list[str] | None = None) -> int:
     if problem:
         print(f"spfc-gui: {problem}", file=sys.stderr)
         return EXIT_FAILURE
-    return _run(args, paths)
+    try:
+        return _run(args, paths)
+    except KeyboardInterrupt:  # Ctrl-C before the window existed (imports, loading)
+        print("spfc-gui: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+class _Interrupt:
+    """Ctrl-C (SIGINT) closes the window and quits the event loop, quietly.
+
+    Python's default handler raises ``KeyboardInterrupt`` wherever the interpreter happens to
+    be, which inside a Qt callback prints a traceback and leaves the event loop running. This
+    handler instead closes the window (its ``closeEvent`` cancels a run and waits for the
+    solver process) and quits the event loop; :func:`main` then returns
+    :data:`EXIT_INTERRUPTED`. Before the window exists it raises ``KeyboardInterrupt``, which
+    :func:`main` turns into the same exit code.
+    """
+
+    def __init__(self, app) -> None:
+        import signal
+
+        from PySide6.QtCore import QTimer
+
+        self.app = app
+        self.window = None
+        self.interrupted = False
+        self._previous = signal.signal(signal.SIGINT, self._handle)
+        self._timer = QTimer()
+        self._timer.setInterval(SIGNAL_POLL_MS)
+        self._timer.timeout.connect(lambda: None)  # a turn of Python for the handler
+        self._timer.start()
+
+    def _handle(self, _signum, _frame) -> None:
+        if self.window is None:
+            raise KeyboardInterrupt
+        if self.interrupted:
+            return  # already closing
+        self.interrupted = True
+        from PySide6.QtCore import QTimer
+
+        QTimer.singleShot(0, self._close)  # from the event loop, not inside this handler
+
+    def _close(self) -> None:
+        self.window.close()
+        self.app.quit()
+
+    def exec(self) -> None:
+        """``app.exec()``, unless Ctrl-C came already (then the window is closed, and a
+        ``quit`` outside the event loop would not have ended it)."""
+        if not self.interrupted:
+            self.app.exec()
+
+    def restore(self) -> None:
+        import signal
+
+        self._timer.stop()
+        signal.signal(signal.SIGINT, self._previous)
 
 
 def _run(args: argparse.Namespace, paths: list[Path]) -> int:
-    from PySide6.QtCore import QTimer
     from PySide6.QtWidgets import QApplication
+
+    app = QApplication.instance() or QApplication([sys.argv[0] if sys.argv else "spfc-gui"])
+    app.setApplicationName("SPFC")
+    interrupt = _Interrupt(app)
+    try:
+        code = _run_app(app, args, paths, interrupt)
+    finally:
+        interrupt.restore()
+    return EXIT_INTERRUPTED if interrupt.interrupted else code
+
+
+def _run_app(app, args: argparse.Namespace, paths: list[Path], interrupt: _Interrupt) -> int:
+    from PySide6.QtCore import QTimer
 
     from ._qt.main_window import MainWindow
     from .components import ProblemModel, load_shapes
 
-    app = QApplication.instance() or QApplication([sys.argv[0] if sys.argv else "spfc-gui"])
-    app.setApplicationName("SPFC")
     try:
         config = _config(args)
     except InputError as exc:
@@ -217,6 +291,7 @@ def _run(args: argparse.Namespace, paths: list[Path]) -> int:
     if shapes:
         model.set_problem(shapes[0], shapes[1:])
     window = MainWindow(model, base_config=config)
+    interrupt.window = window
     window.show()
     _wait_exposed(window)
     window.render_all()
@@ -225,14 +300,14 @@ def _run(args: argparse.Namespace, paths: list[Path]) -> int:
     if shapes and args.gt and not _load_gt(window, args):
         return EXIT_BAD_INPUT
     if args.auto_match and shapes:
-        return _auto_match(app, window, args)
+        return _auto_match(app, window, args, interrupt)
     code = _screenshot(window, args.screenshot) if args.screenshot else EXIT_OK
-    if args.quit:
+    if args.quit or interrupt.interrupted:
         _close(app, window)
         return code
     if error:
         QTimer.singleShot(0, lambda: window.show_error("Cannot load mesh", error))
-    app.exec()
+    interrupt.exec()
     return code
 
 
@@ -258,7 +333,7 @@ def _load_gt(window, args: argparse.Namespace) -> bool:
     return ok
 
 
-def _auto_match(app, window, args: argparse.Namespace) -> int:
+def _auto_match(app, window, args: argparse.Namespace, interrupt: _Interrupt) -> int:
     """Run Match, wait for its end, then screenshot (and quit); exit code 1 if it failed."""
     state = {"code": EXIT_OK}
     if args.quit:  # no one is there to close a dialog: print instead
@@ -277,8 +352,8 @@ def _auto_match(app, window, args: argparse.Namespace) -> int:
     window.run_ended.connect(ended)
     if not window.start_match():
         return EXIT_FAILURE
-    app.exec()
-    if args.quit:
+    interrupt.exec()
+    if args.quit or interrupt.interrupted:
         _close(app, window)
     return state["code"]
 

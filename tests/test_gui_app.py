@@ -1,7 +1,11 @@
-"""The app as a user meets it: every shape inside its view."""
+"""The app as a user meets it: every shape inside its view, and a quiet Ctrl-C."""
 
 from __future__ import annotations
 
+import os
+import signal
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -16,6 +20,11 @@ from spfc_gui.app import find_demo
 from spfc_gui.components import ProblemModel, load_shapes
 
 pytestmark = pytest.mark.timeout(300)
+
+START_TIMEOUT_S = 120
+"""The app and its solver child start within this (a busy 2-core machine is slow)."""
+EXIT_TIMEOUT_S = 20
+"""After Ctrl-C the app is gone within this (a run is cancelled, its child killed in 0.8 s)."""
 
 
 @pytest.fixture(autouse=True)
@@ -94,3 +103,102 @@ def test_every_shape_fits_its_view_on_load_resize_rotate_and_reset(demo_window) 
         ndc = _ndc(view)
         span = (ndc[:, :2].max(axis=0) - ndc[:, :2].min(axis=0)).max()
         assert span > 0.6, f"{view.shape.name} spans only {span / 2:.0%} of its view"
+
+
+# ---- Ctrl-C ---------------------------------------------------------------------------------
+
+
+def _children(pid: int) -> list[int]:
+    """Process ids whose parent is ``pid`` (Linux /proc)."""
+    out = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+        except OSError:
+            continue
+        ppid = int(stat.rsplit(")", 1)[1].split()[1])
+        if ppid == pid:
+            out.append(int(entry.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] != "Z"
+
+
+def _start_app(args: list[str], tmp_path: Path) -> tuple[subprocess.Popen, Path]:
+    err = tmp_path / "stderr.txt"
+    env = dict(os.environ, **{SETTINGS_ENV: str(tmp_path / "settings.ini")})
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "spfc_gui.app", *args],
+        stdout=subprocess.DEVNULL,
+        stderr=err.open("w"),
+        env=env,
+        start_new_session=True,  # its own process group, as a terminal's foreground job
+    )
+    return proc, err
+
+
+def _wait_for(predicate, proc: subprocess.Popen, err: Path, what: str) -> None:
+    deadline = time.monotonic() + START_TIMEOUT_S
+    while not predicate():
+        if proc.poll() is not None:
+            raise AssertionError(f"the app ended before {what}: {err.read_text()[-2000:]}")
+        if time.monotonic() > deadline:
+            os.killpg(proc.pid, signal.SIGKILL)
+            raise AssertionError(f"timed out waiting for {what}")
+        time.sleep(0.1)
+
+
+def _ctrl_c(proc: subprocess.Popen, err: Path) -> float:
+    """Send SIGINT to the app's process group (what Ctrl-C in a terminal does); seconds until
+    it ended."""
+    t0 = time.monotonic()
+    os.killpg(proc.pid, signal.SIGINT)
+    try:
+        proc.wait(EXIT_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+        raise AssertionError(f"the app did not end {EXIT_TIMEOUT_S} s after Ctrl-C") from None
+    return time.monotonic() - t0
+
+
+@pytest.mark.gui
+def test_ctrl_c_on_the_idle_app_quits_quietly(tmp_path) -> None:
+    shot = tmp_path / "up.png"
+    proc, err = _start_app(["--demo", "--screenshot", str(shot)], tmp_path)
+    _wait_for(shot.exists, proc, err, "the window (its screenshot)")
+    time.sleep(0.5)  # in the event loop now
+    _ctrl_c(proc, err)
+    stderr = err.read_text()
+    assert proc.returncode in (0, 130), stderr
+    assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr, stderr
+
+
+@pytest.mark.gui
+def test_ctrl_c_during_a_match_cancels_the_solver_and_quits_quietly(tmp_path) -> None:
+    proc, err = _start_app(["--demo", "--auto-match"], tmp_path)
+    children: list[int] = []
+
+    def solver_started() -> bool:
+        children[:] = _children(proc.pid)
+        return bool(children)
+
+    _wait_for(solver_started, proc, err, "the solver child process")
+    time.sleep(1.0)  # the child is computing
+    elapsed = _ctrl_c(proc, err)
+    stderr = err.read_text()
+    assert proc.returncode in (0, 130), stderr
+    assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr, stderr
+    assert elapsed < EXIT_TIMEOUT_S
+    deadline = time.monotonic() + 5
+    while any(_alive(c) for c in children) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not any(_alive(c) for c in children), "Ctrl-C left the solver child behind"
