@@ -488,6 +488,8 @@ def _stats(t0: float, throttle: SnapshotThrottle) -> dict[str, Any]:
 
 
 _BOOT = (
+    # before the imports: a Ctrl-C meant for the GUI must not break the child's start-up
+    "import signal; signal.signal(signal.SIGINT, signal.SIG_IGN); "
     "import sys; sys.path[:0] = {path!r}; "
     "from spfc_gui.solver_process import child_main; child_main()"
 )
@@ -535,6 +537,9 @@ class SolverProcess:
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             close_fds=True,
+            # a process group of its own: Ctrl-C in the terminal goes to the GUI's group only,
+            # and the GUI cancels (or kills) the child itself
+            **({"process_group": 0} if os.name == "posix" else {}),
         )
         for target, name in ((self._read_messages, "reader"), (self._read_stderr, "stderr")):
             t = threading.Thread(target=target, name=f"spfc-solver-{name}", daemon=True)

@@ -9,13 +9,36 @@ its place in the grab.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 import numpy as np
 from PySide6.QtCore import QPoint, QRect
 from PySide6.QtGui import QImage, QPainter, QPixmap
 from PySide6.QtWidgets import QWidget
 
+from .. import files
 from .views import ShapeView
+
+
+def write_png(image: QPixmap | QImage, path: str | Path) -> Path:
+    """Save ``image`` as a PNG at ``path`` (``.png`` added when missing), atomically.
+
+    Raises
+    ------
+    OSError
+        If the folder does not exist or the image cannot be written.
+    """
+    path = Path(path)
+    if path.suffix.lower() != ".png":
+        path = path.with_name(path.name + ".png")
+
+    def write(tmp: Path) -> None:
+        if not image.save(str(tmp), "PNG"):
+            raise OSError(f"{path}: cannot write the screenshot")
+
+    if not path.parent.is_dir():
+        raise OSError(f"{path}: folder does not exist")
+    return files.atomic_write(path, write)
 
 
 def grab_with_views(

@@ -18,19 +18,14 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from PySide6.QtCore import QPoint, QRect, QSettings, QSize, Qt, QTimer, Signal
-from PySide6.QtGui import QAction, QCloseEvent, QKeySequence, QPixmap
+from PySide6.QtGui import QCloseEvent, QPixmap
 from PySide6.QtWidgets import (
     QApplication,
-    QCheckBox,
-    QComboBox,
     QDockWidget,
-    QFileDialog,
     QLabel,
     QMainWindow,
     QMessageBox,
-    QSizePolicy,
     QSplitter,
-    QToolBar,
     QWidget,
 )
 
@@ -39,22 +34,20 @@ from spfc_core.config import MatchConfig
 
 from .. import files, palette
 from ..components import AppModel, History, Pick, ProblemModel, load_shapes
-from ..components.display_mode import INSPECTION_OVERLAYS, OVERLAY_TEXT
 from .display import Display
+from .display_bar import DisplayBar
 from .gcfreeze import freeze_long_lived_objects, is_frozen
-from .grab import grab_with_views
+from .grab import grab_with_views, write_png
 from .inspection import legend_error, legend_tpfpfn
+from .menus import build_menus
 from .panels import InspectionPanel, RunPanel
 from .params import make_settings
 from .run_controller import RunController
-from .timeline import Timeline
 from .views import CameraLink, PartsGrid, ShapeView
 from .worker import STARTING_MESSAGE, RunOutput
 
 log = logging.getLogger(__name__)
 
-MESH_FILTER = "Meshes (*.off *.ply *.obj *.stl *.gz);;All files (*)"
-GT_FILTER = "Ground truth (*.map *.baryc_gt *.baryc_gt_sym *.gz);;All files (*)"
 LIVE_INTERVAL_MS = 50
 """Live η display refresh: at most 20 frames per second (fewer when frames are slow)."""
 STATUS_MS = 15_000
@@ -124,8 +117,8 @@ class MainWindow(QMainWindow):
         self.run_dock = self._dock("Match", self.run_panel)
         self.inspection = InspectionPanel(self)
         self.inspection_dock = self._dock("Inspection (ground truth)", self.inspection)
-        self._build_timeline()
-        self._build_menus()
+        self._build_display_bar()
+        build_menus(self)
         self.counts_label = QLabel(self)
         self.statusBar().addPermanentWidget(self.counts_label, stretch=1)
         self._live_timer = QTimer(self)
@@ -172,77 +165,17 @@ class MainWindow(QMainWindow):
         self.addDockWidget(Qt.DockWidgetArea.RightDockWidgetArea, dock)
         return dock
 
-    def _build_timeline(self) -> None:
-        display = self.app_model.display
-        self.timeline = Timeline(self)
+    def _build_display_bar(self) -> None:
+        self.display_bar = DisplayBar(self.app_model.display, self)
+        self.addToolBar(Qt.ToolBarArea.BottomToolBarArea, self.display_bar)
+        bar = self.display_bar
+        self.timeline, self.overlay_box, self.transfer_box = (
+            bar.timeline,
+            bar.overlay_box,
+            bar.transfer_box,
+        )
+        self.part_filter, self.link_box = bar.part_filter, bar.link_box
         self.timeline.frame_changed.connect(self._on_frame_changed)
-        self.overlay_box = QComboBox(self)
-        for key, text in OVERLAY_TEXT.items():
-            self.overlay_box.addItem(text, key)
-        self.overlay_box.currentIndexChanged.connect(
-            lambda _i: self.set_overlay(self.overlay_box.currentData())
-        )
-        self.transfer_box = QComboBox(self)
-        self.transfer_box.addItems(["Colour transfer", "Texture transfer"])
-        self.transfer_box.setToolTip("What ZoomOut frames show: colour field or texture")
-        self.transfer_box.currentIndexChanged.connect(
-            lambda i: display.set_transfer("colour" if i == 0 else "texture")
-        )
-        self.part_filter = QComboBox(self)
-        self.part_filter.setToolTip("TP / FP / FN of all parts or of one part")
-        self.part_filter.currentIndexChanged.connect(
-            lambda _i: display.set_only_part(self.part_filter.currentData())
-        )
-        self.link_box = QCheckBox("Link cameras", self)
-        self.link_box.setChecked(display.cameras_linked)
-        self.link_box.toggled.connect(self.set_cameras_linked)
-        bar = QToolBar("Timeline", self)
-        bar.setObjectName("timeline")
-        bar.setMovable(False)
-        bar.addWidget(self.timeline)
-        for w in (self.overlay_box, self.transfer_box, self.part_filter, self.link_box):
-            bar.addSeparator()
-            bar.addWidget(w)
-        self.addToolBar(Qt.ToolBarArea.BottomToolBarArea, bar)
-        self.timeline.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Preferred)
-
-    def _build_menus(self) -> None:
-        std = QKeySequence.StandardKey
-        file_menu = self.menuBar().addMenu("&File")
-        self.action_open_full = self._action("&Open full shape…", self._ask_open_full, std.Open)
-        self.action_add_parts = self._action("&Add parts…", self._ask_add_parts, "Ctrl+Shift+O")
-        self.action_load_gt = self._action("Load &ground truth…", self._ask_load_gt, "Ctrl+G")
-        self.action_open_demo = self._action("Open &demo", self.open_demo)
-        self.recent_menu = file_menu.addMenu("&Recent problems")
-        self.recent_menu.aboutToShow.connect(self._fill_recent_menu)
-        self.action_export = self._action("&Export correspondences…", self._ask_export, "Ctrl+E")
-        self.action_save_screenshot = self._action(
-            "Save &screenshot…", self._ask_screenshot, "Ctrl+Shift+S"
-        )
-        self.action_quit = self._action("&Quit", self.close, std.Quit)
-        loading = [self.action_open_full, self.action_add_parts, self.action_load_gt]
-        file_menu.insertActions(self.recent_menu.menuAction(), [*loading, self.action_open_demo])
-        file_menu.addSeparator()
-        file_menu.addActions([self.action_export, self.action_save_screenshot])
-        file_menu.addSeparator()
-        file_menu.addAction(self.action_quit)
-        view_menu = self.menuBar().addMenu("&View")
-        self.action_reset_view = self._action("&Reset view", self.reset_views, "R")
-        self.action_link = QAction("&Link cameras", self, checkable=True, checked=True)
-        self.action_link.toggled.connect(self.set_cameras_linked)
-        view_menu.addActions([self.action_reset_view, self.action_link])
-        run_menu = self.menuBar().addMenu("&Run")
-        self.action_match = self._action("&Match", self.start_match, "Ctrl+M")
-        self.action_cancel = self._action("&Cancel", self.cancel_match, "Esc")
-        run_menu.addActions([self.action_match, self.action_cancel])
-        self.file_menu, self.view_menu, self.run_menu = file_menu, view_menu, run_menu
-
-    def _action(self, text: str, slot, shortcut=None) -> QAction:
-        action = QAction(text, self)
-        if shortcut is not None:
-            action.setShortcut(QKeySequence(shortcut))
-        action.triggered.connect(lambda _checked=False: slot())
-        return action
 
     # ---- model -> widgets ----------------------------------------------------------------
 
@@ -287,12 +220,7 @@ class MainWindow(QMainWindow):
 
     def _on_parts_changed(self, shapes: list[Shape]) -> None:
         self.parts_grid.set_parts(shapes)
-        self.part_filter.blockSignals(True)
-        self.part_filter.clear()
-        self.part_filter.addItem("All parts", None)
-        for i, s in enumerate(shapes):
-            self.part_filter.addItem(s.name, i)
-        self.part_filter.blockSignals(False)
+        self.display_bar.set_parts([s.name for s in shapes])
         self._problem_changed()
 
     def _problem_changed(self) -> None:
@@ -316,34 +244,21 @@ class MainWindow(QMainWindow):
         self.inspection.show_problem(self.model)
 
     def _on_display_changed(self, name: str) -> None:
+        """Draw what the display model now asks for (the bar's controls follow it alone)."""
         display = self.app_model.display
-        if name == "evaluated":
-            for key in INSPECTION_OVERLAYS:
-                item = self.overlay_box.model().item(self.overlay_box.findData(key))
-                item.setEnabled(display.evaluated)
-        elif name == "cameras_linked":
-            for w in (self.link_box, self.action_link):
-                w.blockSignals(True)
-                w.setChecked(display.cameras_linked)
-                w.blockSignals(False)
+        if name == "cameras_linked":
+            self.action_link.blockSignals(True)
+            self.action_link.setChecked(display.cameras_linked)
+            self.action_link.blockSignals(False)
             self.camera_link.enabled = display.cameras_linked
             if display.cameras_linked and self.shape_views:
                 self.camera_link.sync_from(0, render=True)
         elif name == "transfer":
-            self._select(self.transfer_box, 0 if display.transfer == "colour" else 1)
             self.display.transfer = display.transfer
             if display.overlay == "timeline" and not self.is_running and len(self.history):
                 self.show_frame(self.timeline.index)
-        else:  # overlay or only_part
-            self._select(self.overlay_box, self.overlay_box.findData(display.overlay))
-            self._select(self.part_filter, max(self.part_filter.findData(display.only_part), 0))
+        elif name in ("overlay", "only_part"):
             self._show_overlay()
-
-    @staticmethod
-    def _select(box: QComboBox, index: int) -> None:
-        box.blockSignals(True)
-        box.setCurrentIndex(index)
-        box.blockSignals(False)
 
     # ---- loading -------------------------------------------------------------------------
 
@@ -441,23 +356,6 @@ class MainWindow(QMainWindow):
     def show_error(self, title: str, message: str) -> None:
         """Show a modal error box (tests monkeypatch ``QMessageBox.critical``)."""
         QMessageBox.critical(self, title, message)
-
-    def _ask_open_full(self) -> None:
-        path, _ = QFileDialog.getOpenFileName(self, "Open full shape", self._last_dir, MESH_FILTER)
-        if path:
-            self.open_full(path)
-
-    def _ask_add_parts(self) -> None:
-        paths, _ = QFileDialog.getOpenFileNames(self, "Add parts", self._last_dir, MESH_FILTER)
-        if paths:
-            self.add_parts(paths)
-
-    def _ask_load_gt(self) -> None:
-        paths, _ = QFileDialog.getOpenFileNames(
-            self, "Load ground truth (one file per part)", self._last_dir, GT_FILTER
-        )
-        if paths:
-            self.load_ground_truth(paths)
 
     # ---- drag and drop -------------------------------------------------------------------
 
@@ -757,34 +655,12 @@ class MainWindow(QMainWindow):
         OSError
             If the image cannot be written.
         """
-        path = Path(path)
-        if path.suffix.lower() != ".png":
-            path = path.with_name(path.name + ".png")
         self.render_all()
         self.error_curve.wait_rendered()
         QApplication.processEvents()
         image = self.grab()
 
-        def write(tmp: Path) -> None:
-            if not image.save(str(tmp), "PNG"):
-                raise OSError(f"{path}: cannot write the screenshot")
-
-        if not path.parent.is_dir():
-            raise OSError(f"{path}: folder does not exist")
-        return files.atomic_write(path, write)
-
-    def _ask_screenshot(self) -> None:
-        path, _ = QFileDialog.getSaveFileName(
-            self, "Save screenshot", str(Path(self._last_dir) / "spfc.png"), "PNG images (*.png)"
-        )
-        if not path:
-            return
-        try:
-            saved = self.save_screenshot(path)
-        except OSError as exc:
-            self.show_error("Cannot save screenshot", str(exc))
-            return
-        self.statusBar().showMessage(f"Saved {saved}", 8000)
+        return write_png(image, path)
 
     # ---- export --------------------------------------------------------------------------
 
@@ -804,13 +680,6 @@ class MainWindow(QMainWindow):
         self.statusBar().showMessage(f"Exported {len(written)} files to {outdir}", 10000)
         return written
 
-    def _ask_export(self) -> None:
-        outdir = QFileDialog.getExistingDirectory(
-            self, "Export correspondences to folder", self._last_dir
-        )
-        if outdir:
-            self.export_correspondences(outdir)
-
     # ---- closing -------------------------------------------------------------------------
 
     def close_plotters(self) -> None:
@@ -823,6 +692,7 @@ class MainWindow(QMainWindow):
         self._live_timer.stop()
         self.timeline.pause()
         self._disconnect_model()
+        self.display_bar.detach()
         self.camera_link.clear()
         self.full_view.close_plotter()
         self.parts_grid.close_plotters()

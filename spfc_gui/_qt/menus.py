@@ -1,0 +1,97 @@
+"""The window's menus and the file dialogs behind them."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from PySide6.QtGui import QAction, QKeySequence
+from PySide6.QtWidgets import QFileDialog
+
+if TYPE_CHECKING:
+    from .main_window import MainWindow
+
+MESH_FILTER = "Meshes (*.off *.ply *.obj *.stl *.gz);;All files (*)"
+GT_FILTER = "Ground truth (*.map *.baryc_gt *.baryc_gt_sym *.gz);;All files (*)"
+
+
+def build_menus(w: MainWindow) -> None:
+    """File, View and Run menus; their actions become attributes of ``w``
+    (``action_open_full``, ``action_match``...)."""
+    std = QKeySequence.StandardKey
+
+    def action(text: str, slot, shortcut=None) -> QAction:
+        a = QAction(text, w)
+        if shortcut is not None:
+            a.setShortcut(QKeySequence(shortcut))
+        a.triggered.connect(lambda _checked=False: slot())
+        return a
+
+    file_menu = w.menuBar().addMenu("&File")
+    w.action_open_full = action("&Open full shape…", lambda: ask_open_full(w), std.Open)
+    w.action_add_parts = action("&Add parts…", lambda: ask_add_parts(w), "Ctrl+Shift+O")
+    w.action_load_gt = action("Load &ground truth…", lambda: ask_load_gt(w), "Ctrl+G")
+    w.action_open_demo = action("Open &demo", w.open_demo)
+    w.recent_menu = file_menu.addMenu("&Recent problems")
+    w.recent_menu.aboutToShow.connect(w._fill_recent_menu)
+    w.action_export = action("&Export correspondences…", lambda: ask_export(w), "Ctrl+E")
+    w.action_save_screenshot = action(
+        "Save &screenshot…", lambda: ask_screenshot(w), "Ctrl+Shift+S"
+    )
+    w.action_quit = action("&Quit", w.close, std.Quit)
+    loading = [w.action_open_full, w.action_add_parts, w.action_load_gt, w.action_open_demo]
+    file_menu.insertActions(w.recent_menu.menuAction(), loading)
+    file_menu.addSeparator()
+    file_menu.addActions([w.action_export, w.action_save_screenshot])
+    file_menu.addSeparator()
+    file_menu.addAction(w.action_quit)
+    view_menu = w.menuBar().addMenu("&View")
+    w.action_reset_view = action("&Reset view", w.reset_views, "R")
+    w.action_link = QAction("&Link cameras", w, checkable=True, checked=True)
+    w.action_link.toggled.connect(w.app_model.display.set_cameras_linked)
+    view_menu.addActions([w.action_reset_view, w.action_link])
+    run_menu = w.menuBar().addMenu("&Run")
+    w.action_match = action("&Match", w.start_match, "Ctrl+M")
+    w.action_cancel = action("&Cancel", w.cancel_match, "Esc")
+    run_menu.addActions([w.action_match, w.action_cancel])
+    w.file_menu, w.view_menu, w.run_menu = file_menu, view_menu, run_menu
+
+
+def ask_open_full(w: MainWindow) -> None:
+    path, _ = QFileDialog.getOpenFileName(w, "Open full shape", w._last_dir, MESH_FILTER)
+    if path:
+        w.open_full(path)
+
+
+def ask_add_parts(w: MainWindow) -> None:
+    paths, _ = QFileDialog.getOpenFileNames(w, "Add parts", w._last_dir, MESH_FILTER)
+    if paths:
+        w.add_parts(paths)
+
+
+def ask_load_gt(w: MainWindow) -> None:
+    paths, _ = QFileDialog.getOpenFileNames(
+        w, "Load ground truth (one file per part)", w._last_dir, GT_FILTER
+    )
+    if paths:
+        w.load_ground_truth(paths)
+
+
+def ask_screenshot(w: MainWindow) -> None:
+    path, _ = QFileDialog.getSaveFileName(
+        w, "Save screenshot", str(Path(w._last_dir) / "spfc.png"), "PNG images (*.png)"
+    )
+    if not path:
+        return
+    try:
+        saved = w.save_screenshot(path)
+    except OSError as exc:
+        w.show_error("Cannot save screenshot", str(exc))
+        return
+    w.statusBar().showMessage(f"Saved {saved}", 8000)
+
+
+def ask_export(w: MainWindow) -> None:
+    outdir = QFileDialog.getExistingDirectory(w, "Export correspondences to folder", w._last_dir)
+    if outdir:
+        w.export_correspondences(outdir)
