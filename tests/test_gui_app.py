@@ -18,6 +18,9 @@ from spfc_gui._qt.main_window import MainWindow
 from spfc_gui._qt.params import SETTINGS_ENV
 from spfc_gui.app import find_demo
 from spfc_gui.components import ProblemModel, load_shapes
+from spfc_gui.solver_process import SolverProcess, make_job
+
+from .meshgen import grid, icosphere
 
 pytestmark = pytest.mark.timeout(300)
 
@@ -202,3 +205,35 @@ def test_ctrl_c_during_a_match_cancels_the_solver_and_quits_quietly(tmp_path) ->
     while any(_alive(c) for c in children) and time.monotonic() < deadline:
         time.sleep(0.1)
     assert not any(_alive(c) for c in children), "Ctrl-C left the solver child behind"
+
+
+def _ignores_sigint(pid: int) -> bool:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("SigIgn:"):
+            return bool(int(line.split()[1], 16) & (1 << (signal.SIGINT - 1)))
+    return False
+
+
+def test_the_solver_child_is_out_of_reach_of_ctrl_c() -> None:
+    """A terminal's Ctrl-C goes to its foreground process group: the child has a group of its
+    own (the GUI cancels it), and it ignores SIGINT before its imports (a SIGINT while it was
+    importing numpy printed a KeyboardInterrupt traceback)."""
+    from spfc_core.pipeline import fast_test_config
+
+    proc = SolverProcess(make_job(icosphere(2), [grid(5)], fast_test_config(), [None]))
+    proc.start()
+    try:
+        assert os.getpgid(proc.pid) != os.getpgid(os.getpid())
+        deadline = time.monotonic() + START_TIMEOUT_S
+        while not _ignores_sigint(proc.pid):
+            assert time.monotonic() < deadline, "the child never ignored SIGINT"
+            time.sleep(0.0005)
+        maps = Path(f"/proc/{proc.pid}/maps").read_text()
+        assert "_multiarray_umath" not in maps, "numpy was imported before SIGINT was ignored"
+        os.kill(proc.pid, signal.SIGINT)  # during its imports now: ignored
+        time.sleep(0.5)
+        proc.cancel()
+    finally:
+        proc.close(timeout=30)
+    assert "KeyboardInterrupt" not in proc.stderr_tail, proc.stderr_tail
+    assert proc.returncode is not None and proc.returncode != -signal.SIGINT
