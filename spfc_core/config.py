@@ -265,6 +265,10 @@ class RefineConfig:
     zoomout: ZoomOutConfig = field(default_factory=ZoomOutConfig)
 
 
+#: Smallest non-zero :attr:`MatchConfig.working_vertices`.
+MIN_WORKING_VERTICES = 1000
+
+
 @dataclass
 class MatchConfig:
     """Everything :func:`spfc_core.pipeline.match` needs.
@@ -278,11 +282,32 @@ class MatchConfig:
         on a loaded 2-core machine a multi-threaded BLAS made the solver 4–6× slower
         (david, 3 parts: 20 s with one thread vs 94 s), and it competes with the app's
         rendering thread.
+    working_vertices : int
+        Working resolution for large inputs (:mod:`spfc_core.resolution`): a full shape with
+        more vertices is decimated to this many, and a part more than 3x denser than that
+        working full shape is decimated to its density; the maps, indicators and labels are
+        then carried back to every input vertex. ``0`` = always match at input resolution.
+        Otherwise at least :data:`MIN_WORKING_VERTICES`.
     """
 
     solver: SolverConfig = field(default_factory=SolverConfig)
     refine: RefineConfig = field(default_factory=RefineConfig)
     blas_threads: int | None = 1
+    working_vertices: int = 10000
+
+    def __post_init__(self) -> None:
+        w = self.working_vertices
+        if (
+            isinstance(w, bool)
+            or not isinstance(w, numbers.Integral | np.integer)
+            or (w != 0 and w < MIN_WORKING_VERTICES)
+        ):
+            raise InputError(
+                "MatchConfig.working_vertices",
+                f"must be 0 (match at input resolution) or an integer >= "
+                f"{MIN_WORKING_VERTICES}, got {w!r}",
+            )
+        self.working_vertices = int(w)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON/TOML-compatible values (tuples become lists), as :meth:`from_dict` reads."""

@@ -25,7 +25,8 @@ Files written into ``outdir``
 ``report.json``
     ``parameters`` (``MatchConfig.to_dict()``), ``versions``, ``timings`` (seconds per stage),
     ``parts`` (name, vertices, file) and, when ground truth is given, ``evaluation``
-    (:func:`evaluate_result`). Non-finite numbers are written as ``null``.
+    (:func:`evaluate_result`), and ``working_resolution`` (input and working vertex counts)
+    when the match ran on decimated meshes. Non-finite numbers are written as ``null``.
 
 Atomicity
 ---------
@@ -757,6 +758,8 @@ def export_result(
         "timings": dict(result.timings),
         "scale": float(result.scale),
     }
+    if getattr(result, "working_resolution", None):
+        report["working_resolution"] = result.working_resolution
     for key, value in (report_extra or {}).items():
         if key == "timings" and isinstance(value, dict):
             report["timings"].update(value)

@@ -73,6 +73,9 @@ class MatchResult:
     config : MatchConfig
     scale : float
         Length factor applied to every shape (1/sqrt(area(full))).
+    working_resolution : dict or None
+        The working meshes' sizes when the match ran at a working resolution
+        (:mod:`spfc_core.resolution`); None at input resolution.
     """
 
     parts: list[PartResult]
@@ -82,6 +85,7 @@ class MatchResult:
     timings: dict[str, float] = field(default_factory=dict)
     config: MatchConfig = field(default_factory=MatchConfig)
     scale: float = 1.0
+    working_resolution: dict | None = None
 
     @property
     def p2p(self) -> list[NDArray[np.int64]]:
@@ -145,6 +149,7 @@ def match(
     MatchResult
     """
     from .refine import refine
+    from .resolution import reduce_problem
     from .solver import solve
 
     config = config or MatchConfig()
@@ -152,9 +157,13 @@ def match(
     reporter = Reporter(callback, cancel)
     t0 = time.perf_counter()
     with threadpool_limits(limits=config.blas_threads, user_api="blas"):
-        state = solve(full, parts, config.solver, reporter)
+        # large inputs: solve and refine on decimated meshes, carried back below
+        working = reduce_problem(full, parts, config, callback, cancel)
+        inner = working.reporter if working is not None else reporter
+        solve_full, solve_parts = (full, parts) if working is None else working.work_inputs
+        state = solve(solve_full, solve_parts, config.solver, inner)
         t1 = time.perf_counter()
-        p2p = refine(state, config.refine, reporter)
+        p2p = refine(state, config.refine, inner)
     t2 = time.perf_counter()
     results = [
         PartResult(
@@ -179,11 +188,15 @@ def match(
         config=config,
         scale=state.scale,
     )
+    if working is not None:
+        with threadpool_limits(limits=config.blas_threads, user_api="blas"):
+            result = working.carry_back(result, state, config, reporter)
+        result.timings["total"] = time.perf_counter() - t0
     reporter.emit(
         "done",
         outer=len(state.energy_history),
         eta=result.etas.copy(),
-        p2p=[x.copy() for x in p2p],
+        p2p=[x.copy() for x in result.p2p],
         message="finished",
     )
     return result

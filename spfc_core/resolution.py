@@ -1,0 +1,661 @@
+"""Matching at a working resolution: decimate large inputs, match, carry the result back.
+
+A 100k-vertex full shape costs minutes and gigabytes in the eigen-solves, descriptors and
+region terms, while the method's accuracy is set by the k = 90 spectral bases, which a 10k
+mesh resolves as well. :func:`reduce_problem` therefore decimates every mesh that is larger
+than its working size (:attr:`~spfc_core.config.MatchConfig.working_vertices` for the full
+shape; parts more than :data:`PART_DENSITY_SLACK` times denser than the working full shape are
+brought to its density) with fast-simplification's quadric edge collapse. The solver and the
+refinement then run unchanged on the working meshes, and :meth:`WorkingProblem.carry_back`
+returns a :class:`~spfc_core.pipeline.MatchResult` on the input meshes:
+
+* every input vertex gets the closest point of its working mesh (a working triangle and
+  barycentric weights, :func:`surface_projection`); this linear prolongation ``P`` interpolates
+  working functions to the input vertices;
+* indicators η and labels: ``η_in = P η_work`` (the partition of unity is kept), labels by the
+  largest η;
+* point maps: one last nearest-neighbour step in the spectral domain at input resolution,
+  with the working eigenbases interpolated to the input vertices and the functional map of the
+  refined working map (:func:`spectral_upsample`): every input part vertex gets an input full
+  vertex, finer than the working mesh resolves. The solver's map and the live progress maps
+  are composed instead (input part vertex → its nearest working vertex → mapped working full
+  vertex → nearest input full vertex).
+
+``C`` and ``Q`` of the result stay in the working meshes' bases.
+
+Decimated meshes are checked (:func:`working_mesh_problems`): no degenerate or non-manifold
+face, the same number of connected components, boundary loops and the same Euler
+characteristic as the input, the area within 1 %, and every boundary within one mean working
+edge length of the input's boundary (a part's boundary sets its Dirichlet spectrum; the
+collapse may cut a corner of the boundary by up to about one working edge, which the working
+mesh cannot resolve anyway).
+Exactly collinear input vertices (e.g. a flat subdivision) make the collapse leave zero-area
+triangles; such an attempt is repeated once on a copy jittered by 1e-4 of the mean edge
+length, and a mesh that still fails is matched at input resolution with a warning.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+import time
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from .errors import MeshWarning
+from .mesh import Shape
+from .progress import CancelLike, Reporter, Snapshot
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .config import MatchConfig
+    from .pipeline import MatchResult
+    from .solver import SolverState
+
+log = logging.getLogger(__name__)
+
+#: A part is decimated only when it has more than this many times the vertices the working
+#: full shape's density gives its area (SHREC'16 parts are up to 2.4x denser than their null
+#: shapes and match at their own resolution).
+PART_DENSITY_SLACK = 3.0
+#: A decimated part keeps at least this many vertices.
+MIN_PART_VERTICES = 1000
+#: Nearest working vertices whose incident triangles are the projection candidates.
+_PROJECTION_NEIGHBOURS = 2
+#: Points per chunk of the projection (bounds the candidate arrays to some 50 MB).
+_PROJECTION_CHUNK = 20000
+#: Query rows per nearest-neighbour call of the upsampling, between cancel polls.
+_UPSAMPLE_CHUNK_ENTRIES = 1 << 25
+
+
+# --------------------------------------------------------------------------------------------
+# Sizes and decimation
+# --------------------------------------------------------------------------------------------
+
+
+def working_sizes(full: Shape, parts: list[Shape], working_vertices: int) -> list[int | None]:
+    """Working vertex count of the full shape and of every part (None = keep the input).
+
+    Parameters
+    ----------
+    full : Shape
+    parts : list of Shape
+    working_vertices : int
+        :attr:`MatchConfig.working_vertices` (0 = off: all None).
+
+    Returns
+    -------
+    list of int or None
+        ``[full, part_1, ..., part_m]``. The full shape is reduced to ``working_vertices`` when
+        it has more; a part to ``working_vertices · area(part) / area(full)`` (at least
+        :data:`MIN_PART_VERTICES`) when it has more than :data:`PART_DENSITY_SLACK` times that.
+    """
+    if working_vertices <= 0:
+        return [None] * (1 + len(parts))
+    sizes: list[int | None] = [working_vertices if full.n_vertices > working_vertices else None]
+    density = min(full.n_vertices, working_vertices) / full.area
+    for p in parts:
+        target = max(MIN_PART_VERTICES, math.ceil(density * p.area))
+        sizes.append(target if p.n_vertices > PART_DENSITY_SLACK * target else None)
+    return sizes
+
+
+def _boundary_distance(points: NDArray, shape: Shape) -> NDArray:
+    """(p,) distance of every point to the boundary polyline of ``shape`` (inf: no boundary)."""
+    be = shape.boundary_edges
+    if len(be) == 0:
+        return np.full(len(points), np.inf)
+    a = shape.vertices[be[:, 0]]
+    d = shape.vertices[be[:, 1]] - a
+    mid = a + 0.5 * d
+    half = 0.5 * float(np.linalg.norm(d, axis=1).max())
+    tree = cKDTree(mid)
+    k = min(8, len(be))
+    _, idx = tree.query(points, k=k)
+    idx = idx.reshape(len(points), k)
+    aa, dd = a[idx], d[idx]
+    t = np.einsum("pkd,pkd->pk", points[:, None] - aa, dd) / np.maximum(
+        np.einsum("pkd,pkd->pk", dd, dd), 1e-300
+    )
+    closest = aa + np.clip(t, 0.0, 1.0)[..., None] * dd
+    dist = np.linalg.norm(points[:, None] - closest, axis=2).min(axis=1)
+    # a segment far from its midpoint's nearest neighbours can only be farther than ``half``
+    return np.where(np.isfinite(dist), dist, half)
+
+
+def mean_edge_length(shape: Shape) -> float:
+    e = shape.edges
+    return float(np.linalg.norm(shape.vertices[e[:, 0]] - shape.vertices[e[:, 1]], axis=1).mean())
+
+
+def working_mesh_problems(original: Shape, reduced: Shape) -> list[str]:
+    """What makes ``reduced`` unusable as a working mesh of ``original`` (empty = valid).
+
+    Checks: no zero-area or non-manifold face configuration (every boundary vertex on exactly
+    two boundary edges), the same number of connected components and boundary loops, the same
+    Euler characteristic, the area within 1 %, and both boundaries within the reduced mesh's
+    mean edge length of each other (symmetric Hausdorff distance of the boundary vertices to
+    the other boundary polyline).
+    """
+    problems = []
+    scale = float(np.ptp(original.vertices, axis=0).max())
+    if np.any(reduced.face_areas <= 1e-12 * scale * scale):
+        problems.append(
+            f"{int((reduced.face_areas <= 1e-12 * scale * scale).sum())} zero-area faces"
+        )
+    if len(reduced.nonmanifold_edges):
+        problems.append(f"{len(reduced.nonmanifold_edges)} non-manifold edges")
+    counts = np.bincount(reduced.boundary_edges.ravel(), minlength=reduced.n_vertices)
+    if np.any(counts > 2):
+        problems.append(f"{int((counts > 2).sum())} pinched boundary vertices")
+    if reduced.n_components != original.n_components:
+        problems.append(f"{reduced.n_components} components instead of {original.n_components}")
+    n_loops, n_loops_in = len(reduced.boundary_loops), len(original.boundary_loops)
+    if n_loops != n_loops_in:
+        problems.append(f"{n_loops} boundary loops instead of {n_loops_in}")
+
+    def euler(s: Shape) -> int:
+        return s.n_vertices - len(s.edges) + s.n_faces
+
+    if euler(reduced) != euler(original):
+        problems.append(f"Euler characteristic {euler(reduced)} instead of {euler(original)}")
+    if abs(reduced.area / original.area - 1.0) > 0.01:
+        problems.append(f"area changed by {100 * (reduced.area / original.area - 1):+.1f} %")
+    if n_loops and n_loops == n_loops_in and not problems:
+        tol = mean_edge_length(reduced)
+        d_out = _boundary_distance(reduced.vertices[reduced.boundary_vertices], original).max()
+        d_in = _boundary_distance(original.vertices[original.boundary_vertices], reduced).max()
+        if max(d_out, d_in) > tol:
+            problems.append(
+                f"boundary moved by up to {max(d_out, d_in):.3g} (tolerance {tol:.3g}, one "
+                "working edge)"
+            )
+    return problems
+
+
+def decimate(shape: Shape, n_vertices: int, seed: int = 0) -> tuple[Shape | None, list[str]]:
+    """Quadric edge-collapse decimation of ``shape`` to about ``n_vertices`` vertices.
+
+    Parameters
+    ----------
+    shape : Shape
+    n_vertices : int
+        Target vertex count (the face target is scaled from the input's face/vertex ratio).
+    seed : int
+        Seed of the jitter of the second attempt.
+
+    Returns
+    -------
+    shape : Shape or None
+        The working mesh (same units, ``source`` and name as the input), or None when no
+        attempt passed :func:`working_mesh_problems`.
+    problems : list of str
+        What was wrong with the last failed attempt (empty on success at the first try).
+    """
+    import fast_simplification
+
+    target_faces = max(4, round(shape.n_faces * n_vertices / shape.n_vertices))
+    verts = np.array(shape.vertices, dtype=np.float64, order="C")
+    faces = np.array(shape.faces, dtype=np.int64, order="C")
+    problems: list[str] = []
+    for attempt in range(2):
+        if attempt == 1:
+            rng = np.random.default_rng(seed)
+            verts = verts + (1e-4 * mean_edge_length(shape)) * rng.standard_normal(verts.shape)
+        v, f = fast_simplification.simplify(verts, faces, target_count=target_faces)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", MeshWarning)
+            try:
+                reduced = Shape.from_arrays(
+                    v, f, name=shape.name, source=shape.source, warn_topology=False
+                )
+            except Exception as exc:  # an empty or broken result: try again / give up
+                problems = [f"decimation failed ({exc})"]
+                continue
+        problems = working_mesh_problems(shape, reduced)
+        if not problems:
+            return reduced, []
+        log.debug("decimation attempt %d of %s: %s", attempt + 1, shape.source, problems)
+    return None, problems
+
+
+# --------------------------------------------------------------------------------------------
+# Prolongation
+# --------------------------------------------------------------------------------------------
+
+
+def _closest_on_triangles(p: NDArray, a: NDArray, b: NDArray, c: NDArray) -> NDArray:
+    """(..., 3) barycentric weights of the closest point of triangles (a, b, c) to p
+    (Ericson, Real-Time Collision Detection, 5.1.5), vectorised over the leading axes."""
+
+    def dot(x: NDArray, y: NDArray) -> NDArray:
+        return np.einsum("...d,...d->...", x, y)
+
+    ab, ac, ap, bp, cp = b - a, c - a, p - a, p - b, p - c
+    d1, d2, d3, d4, d5, d6 = (
+        dot(ab, ap),
+        dot(ac, ap),
+        dot(ab, bp),
+        dot(ac, bp),
+        dot(ab, cp),
+        dot(ac, cp),
+    )
+    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        denom = va + vb + vc
+        v_in, w_in = vb / denom, vc / denom
+        t_ab = d1 / (d1 - d3)
+        t_ac = d2 / (d2 - d6)
+        t_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+    w = np.stack([1.0 - v_in - w_in, v_in, w_in], axis=-1)
+    # regions in reverse priority: a later assignment wins, as the early returns of the
+    # scalar algorithm
+    cases = [
+        ((va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0), lambda: (0 * t_bc, 1 - t_bc, t_bc)),
+        ((vb <= 0) & (d2 >= 0) & (d6 <= 0), lambda: (1 - t_ac, 0 * t_ac, t_ac)),
+        ((d6 >= 0) & (d5 <= d6), lambda: (0 * d6, 0 * d6, 1 + 0 * d6)),
+        ((vc <= 0) & (d1 >= 0) & (d3 <= 0), lambda: (1 - t_ab, t_ab, 0 * t_ab)),
+        ((d3 >= 0) & (d4 <= d3), lambda: (0 * d3, 1 + 0 * d3, 0 * d3)),
+        ((d1 <= 0) & (d2 <= 0), lambda: (1 + 0 * d1, 0 * d1, 0 * d1)),
+    ]
+    for mask, value in cases:
+        if mask.any():
+            w[mask] = np.stack(value(), axis=-1)[mask]
+    bad = ~np.isfinite(w).all(axis=-1)
+    if bad.any():  # degenerate triangle: its nearest corner
+        dist = np.stack(
+            [np.linalg.norm(ap, axis=-1), np.linalg.norm(bp, axis=-1), np.linalg.norm(cp, axis=-1)],
+            axis=-1,
+        )
+        w[bad] = np.eye(3)[np.argmin(dist[bad], axis=-1)]
+    return w
+
+
+def surface_projection(points: NDArray, shape: Shape) -> tuple[NDArray, NDArray]:
+    """Closest point of ``shape``'s surface to every point.
+
+    The candidates are the triangles around the :data:`_PROJECTION_NEIGHBOURS` nearest
+    vertices (exact for points near the surface, as input vertices are near their working
+    mesh; farther away it may miss a closer triangle).
+
+    Parameters
+    ----------
+    points : (p, 3) ndarray
+    shape : Shape
+
+    Returns
+    -------
+    faces : (p,) int64 ndarray
+        Triangle of ``shape.faces`` holding the closest point.
+    weights : (p, 3) ndarray
+        Its barycentric weights in the vertex order of ``shape.faces[faces]``.
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    V, F = shape.vertices, shape.faces
+    nf = len(F)
+    vf = sp.csr_matrix(
+        (np.ones(3 * nf), (F.ravel(), np.repeat(np.arange(nf), 3))), shape=(len(V), nf)
+    )
+    tree = cKDTree(V)
+    k = min(_PROJECTION_NEIGHBOURS, len(V))
+    out_f = np.empty(len(pts), dtype=np.int64)
+    out_w = np.empty((len(pts), 3))
+    for s0 in range(0, len(pts), _PROJECTION_CHUNK):
+        q = pts[s0 : s0 + _PROJECTION_CHUNK]
+        _, nn = tree.query(q, k=k)
+        nn = nn.reshape(-1)
+        counts = vf.indptr[nn + 1] - vf.indptr[nn]
+        start = np.repeat(vf.indptr[nn] - np.cumsum(counts) + counts, counts)
+        cand = vf.indices[start + np.arange(int(counts.sum()))]  # flat candidate faces
+        per_point = np.add.reduceat(counts, np.arange(0, len(nn), k))
+        owner = np.repeat(np.arange(len(q)), per_point)
+        tri = V[F[cand]]  # (c, 3, 3)
+        qq = q[owner]
+        w = _closest_on_triangles(qq, tri[:, 0], tri[:, 1], tri[:, 2])
+        closest = np.einsum("ck,ckd->cd", w, tri)
+        d2 = np.einsum("cd,cd->c", closest - qq, closest - qq)
+        # the candidate of smallest distance per point: sort by (owner, distance)
+        order = np.lexsort((d2, owner))
+        first = order[np.r_[0, np.cumsum(per_point)[:-1]]]
+        out_f[s0 : s0 + len(q)] = cand[first]
+        out_w[s0 : s0 + len(q)] = w[first]
+    return out_f, out_w
+
+
+@dataclass
+class Prolongation:
+    """How an input mesh's vertices sit on its working mesh.
+
+    Attributes
+    ----------
+    matrix : (n_input, n_work) sparse CSR matrix
+        Barycentric interpolation: ``matrix @ f_work`` is ``f`` at the input vertices (rows sum
+        to 1). The identity when the mesh was not reduced.
+    nearest_work : (n_input,) int64 ndarray
+        Working vertex with the largest weight of every input vertex.
+    nearest_input : (n_work,) int64 ndarray
+        Input vertex nearest (in space) to every working vertex.
+    reduced : bool
+    """
+
+    matrix: sp.csr_matrix
+    nearest_work: NDArray[np.int64]
+    nearest_input: NDArray[np.int64]
+    reduced: bool
+
+    @classmethod
+    def identity(cls, n: int) -> Prolongation:
+        ids = np.arange(n, dtype=np.int64)
+        return cls(sp.identity(n, format="csr"), ids, ids, False)
+
+    @classmethod
+    def between(cls, original: Shape, working: Shape) -> Prolongation:
+        faces, weights = surface_projection(original.vertices, working)
+        corners = working.faces[faces]
+        n = original.n_vertices
+        matrix = sp.csr_matrix(
+            (weights.ravel(), (np.repeat(np.arange(n), 3), corners.ravel())),
+            shape=(n, working.n_vertices),
+        )
+        nearest_work = corners[np.arange(n), np.argmax(weights, axis=1)].astype(np.int64)
+        _, nearest_input = cKDTree(original.vertices).query(working.vertices)
+        return cls(matrix, nearest_work, np.asarray(nearest_input, dtype=np.int64), True)
+
+    def vertex_map(self, work_map: NDArray, full: Prolongation) -> NDArray[np.int64]:
+        """Compose a working map (part → full) to input indices through nearest vertices."""
+        m = np.asarray(work_map, dtype=np.int64)[self.nearest_work]
+        return np.where(m >= 0, full.nearest_input[np.clip(m, 0, None)], -1).astype(np.int64)
+
+
+# --------------------------------------------------------------------------------------------
+# Spectral upsampling of the maps
+# --------------------------------------------------------------------------------------------
+
+
+def spectral_upsample(
+    evecs_part: NDArray,
+    mass_part: NDArray,
+    evecs_full: NDArray,
+    work_map: NDArray,
+    part_prolong: Prolongation,
+    full_prolong: Prolongation,
+    k_part: int,
+    k_full: int,
+    target_mask: NDArray | None = None,
+    cancel: Callable[[], bool] | None = None,
+) -> NDArray[np.int64]:
+    """The last ZoomOut step at input resolution, in the working bases interpolated there.
+
+    The functional map of the working map ``C = Φ_Xᵀ M_X Φ_Y[T]`` (``k_part × k_full``) is
+    kept, and every input part vertex goes to the input full vertex whose row of
+    ``(P_Y Φ_Y) Cᵀ`` is nearest to its row of ``P_X Φ_X``.
+
+    Parameters
+    ----------
+    evecs_part : (n_x, K_x) ndarray
+        Working part eigenvectors (mass-orthonormal).
+    mass_part : (n_x,) ndarray
+    evecs_full : (n_y, K_y) ndarray
+    work_map : (n_x,) int64 ndarray
+        Refined working map part → full (−1 rows are left out of the fit).
+    part_prolong, full_prolong : Prolongation
+    k_part, k_full : int
+        Sizes of the last ZoomOut step.
+    target_mask : (n_y_input,) bool ndarray, optional
+        Allowed input full vertices.
+    cancel : callable, optional
+
+    Returns
+    -------
+    (n_x_input,) int64 ndarray
+        Input full vertex of every input part vertex.
+    """
+    from .errors import Cancelled
+    from .knn import nearest_neighbors
+    from .zoomout import fit_C
+
+    rows = np.flatnonzero(np.asarray(work_map) >= 0)
+    C = fit_C(evecs_part[:, :k_part], mass_part, evecs_full[:, :k_full], work_map[rows], rows=rows)
+    query = part_prolong.matrix @ evecs_part[:, :k_part]
+    targets = (
+        np.flatnonzero(target_mask)
+        if target_mask is not None
+        else np.arange(full_prolong.matrix.shape[0])
+    )
+    database = (full_prolong.matrix[targets] @ evecs_full[:, :k_full]) @ C.T
+    chunk = max(256, _UPSAMPLE_CHUNK_ENTRIES // max(1, len(database)))
+    out = np.empty(len(query), dtype=np.int64)
+    for s0 in range(0, len(query), chunk):
+        if cancel is not None and cancel():
+            raise Cancelled("cancelled by the user")
+        out[s0 : s0 + chunk] = nearest_neighbors(query[s0 : s0 + chunk], database, k=1)
+    return targets[out]
+
+
+# --------------------------------------------------------------------------------------------
+# The working problem
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass
+class WorkingProblem:
+    """A matching problem at working resolution and the way back to the input meshes.
+
+    Attributes
+    ----------
+    full, parts : Shape, list of Shape
+        The input meshes.
+    work_full, work_parts : Shape, list of Shape
+        The meshes the solver runs on (the input ones where not reduced).
+    full_prolong : Prolongation
+    part_prolongs : list of Prolongation
+    info : dict
+        What ``report.json`` records under ``working_resolution``.
+    reporter : Reporter
+        The reporter the stages at working resolution use: it forwards snapshots with their
+        η and maps carried to the input meshes, and holds back ``"done"`` (the caller reports
+        the final result).
+    """
+
+    full: Shape
+    parts: list[Shape]
+    work_full: Shape
+    work_parts: list[Shape]
+    full_prolong: Prolongation
+    part_prolongs: list[Prolongation]
+    info: dict[str, Any] = field(default_factory=dict)
+    reporter: Reporter = field(default_factory=Reporter)
+
+    @property
+    def work_inputs(self) -> tuple[Shape, list[Shape]]:
+        """``(work_full, work_parts)``: what the solver runs on."""
+        return self.work_full, self.work_parts
+
+    def eta_to_input(self, eta: NDArray) -> NDArray[np.float32]:
+        """(m + 1, n_work) → (m + 1, n_input) float32, by barycentric interpolation."""
+        return np.asarray(self.full_prolong.matrix @ np.asarray(eta).T, dtype=np.float32).T.copy()
+
+    def maps_to_input(self, maps: list[NDArray]) -> list[NDArray[np.int64]]:
+        return [
+            pp.vertex_map(m, self.full_prolong)
+            for pp, m in zip(self.part_prolongs, maps, strict=True)
+        ]
+
+    def translate(self, snap: Snapshot) -> Snapshot | None:
+        """A progress snapshot of the working problem, on the input meshes."""
+        if snap.stage == "done":
+            return None
+        changes: dict[str, Any] = {}
+        if snap.eta is not None:
+            changes["eta"] = self.eta_to_input(snap.eta)
+        if snap.p2p is not None:
+            changes["p2p"] = self.maps_to_input(snap.p2p)
+        return dataclasses.replace(snap, **changes) if changes else snap
+
+    def carry_back(
+        self, result: MatchResult, state: SolverState, config: MatchConfig, reporter: Reporter
+    ) -> MatchResult:
+        """The working result on the input meshes (see the module docstring).
+
+        Parameters
+        ----------
+        result : MatchResult
+            The result on the working meshes.
+        state : SolverState
+            The solver's state (working bases and masses).
+        config : MatchConfig
+        reporter : Reporter
+            For cancellation.
+        """
+        from .pipeline import MatchResult
+        from .refine import target_region
+
+        t0 = time.perf_counter()
+        reporter.emit("zoomout", message="carrying the maps to the input meshes")
+        etas = self.eta_to_input(result.etas)
+        k = state.evecs_full.shape[1]
+        refine_cfg = config.refine
+        new_parts = []
+        for i, (pr, prolong) in enumerate(zip(result.parts, self.part_prolongs, strict=True)):
+            reporter.check()
+            p2p_solver = prolong.vertex_map(pr.p2p_solver, self.full_prolong)
+            if not (prolong.reduced or self.full_prolong.reduced):
+                p2p = pr.p2p.copy()
+            else:
+                r = float(np.clip(state.r[i], 1.0, k))
+                kz = refine_cfg.zoomout.k_end
+                k_part = int(round(r)) if kz is None else int(kz)
+                k_part = max(1, min(k_part, state.evecs_parts[i].shape[1]))
+                k_full = min(k, max(1, math.ceil(k_part * k / r - 1e-9)))
+                if refine_cfg.zoomout.k_full_max is not None:
+                    k_full = min(k_full, int(refine_cfg.zoomout.k_full_max))
+                mask = None
+                if refine_cfg.non_colliding:
+                    region = target_region(state, i, refine_cfg.grow_rings)
+                    if region is not None:
+                        mask = (self.full_prolong.matrix @ region.astype(np.float64)) > 0
+                p2p = spectral_upsample(
+                    state.evecs_parts[i],
+                    state.parts[i].mass,
+                    state.evecs_full,
+                    pr.p2p,
+                    prolong,
+                    self.full_prolong,
+                    k_part,
+                    k_full,
+                    target_mask=mask,
+                    cancel=reporter.cancelled,
+                )
+            new_parts.append(
+                dataclasses.replace(
+                    pr, p2p=p2p, p2p_solver=p2p_solver, eta=etas[i + 1].astype(np.float32)
+                )
+            )
+        timings = dict(result.timings)
+        timings["decimate"] = float(self.info.get("seconds", 0.0))
+        timings["upsample"] = time.perf_counter() - t0
+        return MatchResult(
+            parts=new_parts,
+            eta_null=etas[0].astype(np.float32),
+            labels=np.argmax(etas, axis=0).astype(np.int64),
+            energies=result.energies,
+            timings=timings,
+            config=config,
+            scale=result.scale,
+            working_resolution=dict(self.info),
+        )
+
+
+def reduce_problem(
+    full: Shape,
+    parts: list[Shape],
+    config: MatchConfig,
+    callback: Callable[[Snapshot], None] | None = None,
+    cancel: CancelLike = None,
+) -> WorkingProblem | None:
+    """Decimate the meshes larger than their working size (:func:`working_sizes`).
+
+    Parameters
+    ----------
+    full : Shape
+    parts : list of Shape
+    config : MatchConfig
+        ``working_vertices`` sets the sizes (0 = off).
+    callback : callable, optional
+        Receives ``"setup"`` snapshots naming the working resolution, then (through the
+        returned problem's reporter) the working problem's snapshots on the input meshes.
+    cancel : threading.Event or callable, optional
+
+    Returns
+    -------
+    WorkingProblem or None
+        None when no mesh is (or could be) reduced: match at input resolution.
+    """
+    sizes = working_sizes(full, parts, config.working_vertices)
+    if all(s is None for s in sizes):
+        return None
+    reporter = Reporter(callback, cancel)
+    t0 = time.perf_counter()
+    reporter.emit("setup", message="decimating to the working resolution")
+    shapes = [full, *parts]
+    working: list[Shape] = []
+    prolongs: list[Prolongation] = []
+    records = []
+    for shape, size in zip(shapes, sizes, strict=True):
+        reporter.check()
+        reduced = None
+        if size is not None:
+            reduced, problems = decimate(shape, size, seed=config.solver.seed)
+            if reduced is None:
+                msg = (
+                    f"{shape.source}: cannot decimate to {size} vertices ("
+                    + "; ".join(problems)
+                    + f"); matching it at its input resolution ({shape.n_vertices} vertices)"
+                )
+                log.warning(msg)
+                warnings.warn(msg, MeshWarning, stacklevel=3)
+        if reduced is None:
+            working.append(shape)
+            prolongs.append(Prolongation.identity(shape.n_vertices))
+        else:
+            working.append(reduced)
+            prolongs.append(Prolongation.between(shape, reduced))
+        records.append(
+            {
+                "name": shape.name,
+                "input_vertices": shape.n_vertices,
+                "working_vertices": working[-1].n_vertices,
+                "reduced": reduced is not None,
+            }
+        )
+    if not any(p.reduced for p in prolongs):
+        return None
+    seconds = time.perf_counter() - t0
+    info = {
+        "working_vertices": int(config.working_vertices),
+        "method": "fast-simplification quadric decimation; spectral upsampling of the maps",
+        "full": records[0],
+        "parts": records[1:],
+        "seconds": seconds,
+    }
+    summary = ", ".join(
+        f"{r['name']} {r['input_vertices']} → {r['working_vertices']}" for r in records
+    )
+    log.info("working resolution: %s (%.1f s)", summary, seconds)
+    reporter.emit("setup", message=f"working resolution: {summary}")
+    problem = WorkingProblem(full, parts, working[0], working[1:], prolongs[0], prolongs[1:], info)
+
+    def forward(snap: Snapshot) -> None:
+        out = problem.translate(snap)
+        if out is not None and callback is not None:
+            callback(out)
+
+    problem.reporter = Reporter(forward, cancel)
+    return problem

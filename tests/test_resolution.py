@@ -1,0 +1,286 @@
+"""Matching at a working resolution (spfc_core.resolution): sizes, decimation, projection,
+carrying the result back to every input vertex, and the option off = the old path."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import warnings
+
+import numpy as np
+import pytest
+import trimesh
+
+from spfc_core import Shape
+from spfc_core import resolution as res
+from spfc_core.config import MatchConfig
+from spfc_core.datasets import GroundTruth, make_multipart
+from spfc_core.errors import InputError, MeshWarning
+from spfc_core.export import export_result
+from spfc_core.pipeline import fast_test_config, match
+from spfc_core.refine import refine
+from spfc_core.solver import solve
+from tests.meshgen import grid, icosphere
+
+#: Working size of the tests: the 2562-vertex native problem's full shape.
+WORKING = 2600
+
+
+def _blob() -> Shape:
+    """An asymmetric blob (warped icosphere, 2562 vertices), as in test_solver."""
+    s = icosphere(4)
+    v = s.vertices.copy()
+    x, y, z = v.T
+    v = (
+        v
+        * (
+            1.0
+            + 0.35 * np.exp(-((x - 0.6) ** 2 + (y - 0.5) ** 2) / 0.1)
+            + 0.25 * np.exp(-((y + 0.7) ** 2 + z**2) / 0.05)
+        )[:, None]
+    )
+    v[:, 0] *= 1.6
+    v[:, 2] += 0.3 * v[:, 0] ** 2
+    return Shape.from_arrays(v, s.faces, name="blob")
+
+
+def _subdivided(shape: Shape) -> Shape:
+    """Midpoint subdivision (4x the faces; the original vertices come first)."""
+    v, f = trimesh.remesh.subdivide(shape.vertices, shape.faces)
+    return Shape.from_arrays(v, f, name=shape.name, source=f"{shape.name}_x4")
+
+
+@pytest.fixture(scope="module")
+def problems():
+    """The native 2.5k two-part problem and its 4x subdivided (10k) version."""
+    full = _blob()
+    gt = GroundTruth(np.arange(full.n_vertices), source="identity")
+    native = make_multipart(full, full, gt, m=2, seed=1, name="blob")
+    big_full = _subdivided(native.full)
+    big_parts = [_subdivided(p) for p in native.parts]
+    return native, big_full, big_parts
+
+
+def _config(working: int) -> MatchConfig:
+    cfg = fast_test_config()
+    cfg.working_vertices = working
+    return cfg
+
+
+@pytest.fixture(scope="module")
+def native_result(problems):
+    native, _, _ = problems
+    return match(native.full, native.parts, _config(0))
+
+
+@pytest.fixture(scope="module")
+def large_run(problems):
+    _, big_full, big_parts = problems
+    snaps = []
+    result = match(big_full, big_parts, _config(WORKING), callback=snaps.append)
+    return result, snaps
+
+
+# ---- configuration and sizes ---------------------------------------------------------------
+
+
+@pytest.mark.parametrize("value", [-1, 1, 999, 2.5, True, "10000", None])
+def test_working_vertices_rejects_bad_values(value) -> None:
+    with pytest.raises(InputError, match="working_vertices"):
+        MatchConfig(working_vertices=value)
+
+
+def test_working_vertices_round_trips() -> None:
+    assert MatchConfig().working_vertices == 10000
+    cfg = MatchConfig.from_dict({"working_vertices": 0})
+    assert cfg.working_vertices == 0
+    assert MatchConfig.from_dict(cfg.to_dict()).working_vertices == 0
+    assert MatchConfig(working_vertices=np.int64(5000)).working_vertices == 5000
+    with pytest.raises(InputError, match="working_vertices"):
+        MatchConfig.from_dict({"working_vertices": 10})
+
+
+def test_working_sizes(problems) -> None:
+    native, big_full, big_parts = problems
+    assert res.working_sizes(big_full, big_parts, 0) == [None] * 3
+    # inputs at or below the working size are never reduced (SHREC'16 parts are up to 2.4x
+    # denser than their null shapes)
+    assert res.working_sizes(native.full, native.parts, WORKING) == [None] * 3
+    sizes = res.working_sizes(big_full, big_parts, WORKING)
+    assert sizes[0] == WORKING
+    for part, size in zip(big_parts, sizes[1:], strict=True):
+        expected = max(res.MIN_PART_VERTICES, int(np.ceil(WORKING * part.area / big_full.area)))
+        assert size == expected and part.n_vertices > res.PART_DENSITY_SLACK * size
+
+
+# ---- geometry ------------------------------------------------------------------------------
+
+
+def test_surface_projection_matches_brute_force() -> None:
+    shape = _blob()
+    rng = np.random.default_rng(0)
+    pts = shape.vertices[rng.choice(shape.n_vertices, 400)] + 0.01 * rng.standard_normal((400, 3))
+    faces, weights = res.surface_projection(pts, shape)
+    assert np.all(weights >= -1e-12) and np.allclose(weights.sum(axis=1), 1.0)
+    proj = np.einsum("pk,pkd->pd", weights, shape.vertices[shape.faces[faces]])
+    tri = shape.vertices[shape.faces]
+    w_all = res._closest_on_triangles(
+        np.broadcast_to(pts[:, None], (len(pts), len(tri), 3)), tri[:, 0], tri[:, 1], tri[:, 2]
+    )
+    best = np.linalg.norm(np.einsum("ptk,tkd->ptd", w_all, tri) - pts[:, None], axis=2).min(1)
+    np.testing.assert_allclose(np.linalg.norm(proj - pts, axis=1), best, atol=1e-12)
+
+
+def test_decimation_keeps_a_valid_mesh_and_its_boundary() -> None:
+    flat = _subdivided(_subdivided(grid(41)))
+    reduced, problems = res.decimate(flat, 1500)
+    assert reduced is not None, problems
+    assert abs(reduced.n_vertices - 1500) < 150
+    assert res.working_mesh_problems(flat, reduced) == []
+    assert len(reduced.nonmanifold_edges) == 0 and len(reduced.boundary_loops) == 1
+    # the boundary stays on the square's edges (measured: within 0.17 of a working edge; a
+    # corner may be cut by up to one edge, which working_mesh_problems allows)
+    b = reduced.vertices[reduced.boundary_vertices]
+    to_edge = np.minimum(np.minimum(b[:, 0], 1 - b[:, 0]), np.minimum(b[:, 1], 1 - b[:, 1]))
+    assert to_edge.max() < 0.25 * res.mean_edge_length(reduced)
+
+
+def test_decimation_retries_when_the_collapse_leaves_holes() -> None:
+    import fast_simplification
+
+    # midpoint subdivision puts vertices exactly on the original edges; the quadric collapse
+    # then leaves zero-area triangles, i.e. holes once they are dropped (measured: 38 faces,
+    # 9 boundary loops on a closed surface)
+    big = _subdivided(_blob())
+    target = round(big.n_faces * WORKING / big.n_vertices)
+    v, f = fast_simplification.simplify(big.vertices.copy(), big.faces.copy(), target_count=target)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", MeshWarning)
+        raw = Shape.from_arrays(v, f, warn_topology=False)
+    assert res.working_mesh_problems(big, raw) != []
+    reduced, problems = res.decimate(big, WORKING)
+    assert reduced is not None and problems == []
+    assert len(reduced.boundary_loops) == 0 and reduced.n_components == 1
+    assert abs(reduced.area / big.area - 1) < 0.01
+
+
+def test_working_mesh_problems_finds_a_hole_and_a_moved_boundary() -> None:
+    shape = grid(21)
+    holed = Shape.from_arrays(shape.vertices, shape.faces[np.arange(shape.n_faces) != 210])
+    assert any("boundary loops" in p for p in res.working_mesh_problems(shape, holed))
+    shrunk = Shape(0.5 + 0.97 * (shape.vertices - 0.5), shape.faces)
+    problems = res.working_mesh_problems(shape, shrunk)
+    assert any("boundary moved" in p or "area" in p for p in problems)
+
+
+def test_failed_decimation_matches_at_input_resolution(problems, monkeypatch) -> None:
+    _, big_full, big_parts = problems
+
+    def broken(points, triangles, **kwargs):
+        return points, triangles[: len(triangles) // 2]  # half the surface is gone
+
+    monkeypatch.setattr("fast_simplification.simplify", broken)
+    with pytest.warns(MeshWarning, match="cannot decimate"):
+        assert res.reduce_problem(big_full, big_parts, _config(WORKING)) is None
+
+
+# ---- the large problem ---------------------------------------------------------------------
+
+
+def test_maps_and_indicators_come_back_per_input_vertex(problems, large_run) -> None:
+    _, big_full, big_parts = problems
+    result, _ = large_run
+    info = result.working_resolution
+    assert info["full"] == {
+        "name": big_full.name,
+        "input_vertices": big_full.n_vertices,
+        "working_vertices": info["full"]["working_vertices"],
+        "reduced": True,
+    }
+    assert abs(info["full"]["working_vertices"] - WORKING) < 0.1 * WORKING
+    assert all(p["reduced"] for p in info["parts"])
+    assert result.labels.shape == (big_full.n_vertices,)
+    assert result.etas.shape == (3, big_full.n_vertices)
+    np.testing.assert_allclose(result.etas.sum(axis=0), 1.0, atol=0.35)
+    for part, pr in zip(big_parts, result.parts, strict=True):
+        for m in (pr.p2p, pr.p2p_solver):
+            assert m.shape == (part.n_vertices,) and m.dtype == np.int64
+            assert m.min() >= 0 and m.max() < big_full.n_vertices
+        assert pr.eta.shape == (big_full.n_vertices,)
+        # finer than the working mesh: many more distinct targets than working vertices
+        assert len(np.unique(pr.p2p)) > 1.5 * info["parts"][0]["working_vertices"]
+    assert {"decimate", "upsample", "total"} <= set(result.timings)
+
+
+def test_snapshots_are_on_the_input_meshes(problems, large_run) -> None:
+    _, big_full, big_parts = problems
+    _, snaps = large_run
+    assert any("working resolution" in s.message for s in snaps if s.stage == "setup")
+    assert [s.stage for s in snaps].count("done") == 1 and snaps[-1].stage == "done"
+    with_eta = [s for s in snaps if s.eta is not None]
+    with_maps = [s for s in snaps if s.p2p is not None]
+    assert with_eta and with_maps
+    assert all(s.eta.shape == (3, big_full.n_vertices) for s in with_eta)
+    for s in with_maps:
+        assert [len(m) for m in s.p2p] == [p.n_vertices for p in big_parts]
+
+
+def _map_error(full: Shape, part_vertices: np.ndarray, p2p: np.ndarray) -> float:
+    """Mean distance of the mapped point to the true one (the parts are pieces of the full
+    shape), in units of sqrt(area(full))."""
+    d = np.linalg.norm(full.vertices[p2p] - part_vertices, axis=1)
+    return float(d.mean() / np.sqrt(full.area))
+
+
+def test_result_is_close_to_the_native_result(problems, native_result, large_run) -> None:
+    native, big_full, big_parts = problems
+    result, _ = large_run
+    n_full = native.full.n_vertices
+    for i, (part, big_part) in enumerate(zip(native.parts, big_parts, strict=True)):
+        n = part.n_vertices  # the original vertices come first in the subdivided meshes
+        e_native = _map_error(native.full, part.vertices, native_result.parts[i].p2p)
+        e_large = _map_error(big_full, big_part.vertices[:n], result.parts[i].p2p[:n])
+        e_all = _map_error(big_full, big_part.vertices, result.parts[i].p2p)
+        # within 10 % of the native error, plus half a native edge (the finer target grid
+        # may land between native vertices)
+        edge = res.mean_edge_length(native.full) / np.sqrt(native.full.area)
+        assert e_large <= 1.1 * e_native + 0.5 * edge, (i, e_native, e_large)
+        assert e_all <= 1.1 * e_native + 0.5 * edge, (i, e_native, e_all)
+        # the same region: labels on the original vertices agree with the native labels
+    agree = np.mean(result.labels[:n_full] == native_result.labels)
+    assert agree > 0.9
+
+
+def test_report_records_the_working_resolution(problems, large_run, tmp_path) -> None:
+    _, big_full, big_parts = problems
+    result, _ = large_run
+    out = export_result(tmp_path / "run", big_full, big_parts, result)
+    report = json.loads(out["report"].read_text())
+    assert report["working_resolution"]["full"]["input_vertices"] == big_full.n_vertices
+    assert report["parameters"]["working_vertices"] == WORKING
+
+
+# ---- the option off ------------------------------------------------------------------------
+
+
+def test_option_off_is_the_old_path(problems, native_result, monkeypatch) -> None:
+    native, big_full, big_parts = problems
+
+    def never(*args, **kwargs):
+        raise AssertionError("decimate called with working_vertices = 0")
+
+    monkeypatch.setattr(res, "decimate", never)
+    assert res.reduce_problem(big_full, big_parts, _config(0)) is None
+    # the native problem: working_vertices = 0 and a working size above its size both give
+    # exactly the solver + refinement result, with no working_resolution record
+    cfg = _config(0)
+    state = solve(native.full, native.parts, cfg.solver)
+    maps = refine(state, cfg.refine)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", MeshWarning)
+        above = match(native.full, native.parts, dataclasses.replace(cfg, working_vertices=10000))
+    for result in (native_result, above):
+        assert result.working_resolution is None
+        for got, want in zip(result.p2p, maps, strict=True):
+            np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(result.labels, np.argmax(state.etas, axis=0))
