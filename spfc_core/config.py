@@ -29,6 +29,7 @@ from .validation import (
     optional,
     real,
     reals,
+    zero_or_integer,
 )
 from .zoomout import ZoomOutConfig
 
@@ -254,6 +255,10 @@ class RefineConfig(CheckedConfig):
     }
 
 
+#: Smallest non-zero :attr:`MatchConfig.working_vertices`.
+MIN_WORKING_VERTICES = 1000
+
+
 @dataclass
 class MatchConfig(CheckedConfig):
     """Everything :func:`spfc_core.pipeline.match` needs.
@@ -266,16 +271,24 @@ class MatchConfig(CheckedConfig):
         BLAS threads during the run (None = leave the library default). One thread by default:
         on a loaded machine a multi-threaded BLAS made the solver several times slower, and it
         competes with the app's rendering thread.
+    working_vertices : int
+        Working resolution for large inputs (:mod:`spfc_core.resolution`): a full shape with
+        more vertices is decimated to this many, and a part more than 3x denser than that
+        working full shape is decimated to its density; the maps, indicators and labels are
+        then carried back to every input vertex. ``0`` = always match at input resolution.
+        Otherwise at least :data:`MIN_WORKING_VERTICES`.
     """
 
     solver: SolverConfig = field(default_factory=SolverConfig)
     refine: RefineConfig = field(default_factory=RefineConfig)
     blas_threads: int | None = 1
+    working_vertices: int = 10000
 
     RULES: ClassVar[dict[str, Rule]] = {
         "solver": nested(SolverConfig),
         "refine": nested(RefineConfig),
         "blas_threads": optional(integer(1), "the library default"),
+        "working_vertices": zero_or_integer(MIN_WORKING_VERTICES, "match at input resolution"),
     }
 
     def to_dict(self) -> dict[str, Any]:

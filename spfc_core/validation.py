@@ -36,6 +36,7 @@ __all__ = [
     "optional",
     "real",
     "reals",
+    "zero_or_integer",
 ]
 
 
@@ -102,6 +103,15 @@ def integer(lo: int | None = None, hi: int | None = None) -> Rule:
     return Rule(
         f"an integer {bound}".rstrip(),
         lambda v: _is_int(v) and _in_bounds(int(v), lo, hi, False, False),
+        int,
+    )
+
+
+def zero_or_integer(lo: int, zero_means: str) -> Rule:
+    """``0`` (which switches something off) or an integer ``>= lo``."""
+    return Rule(
+        f"0 ({zero_means}) or an integer >= {lo}",
+        lambda v: _is_int(v) and (int(v) == 0 or int(v) >= lo),
         int,
     )
 
