@@ -98,11 +98,18 @@ def geodesic_diameter(shape: Shape, sweeps: int = 3) -> float:
     gives a lower bound of the graph diameter that is usually tight after 2–3 sweeps. Only the
     largest connected component is used. Cost: ``sweeps`` single-source Dijkstra runs.
 
+    Point clouds use heat-method geodesics instead of k-NN graph paths
+    (:func:`spfc_core.pointcloud.heat_geodesic_diameter`).
+
     Returns
     -------
     float
         Approximate diameter in the shape's units.
     """
+    if shape.is_point_cloud:
+        from .pointcloud import heat_geodesic_diameter
+
+        return heat_geodesic_diameter(shape, sweeps=sweeps)
     e = shape.edges
     length = np.linalg.norm(shape.vertices[e[:, 0]] - shape.vertices[e[:, 1]], axis=1)
     n = shape.n_vertices
@@ -135,12 +142,14 @@ def face_sum_normals(shape: Shape) -> FloatArray:
     """Vertex normals as the normalised sum of the **unit** normals of the incident faces.
 
     This is the (unweighted) normal of the SHOT port used by PFM. Vertices whose sum vanishes get
-    a zero normal.
+    a zero normal. A point cloud has no faces: its oriented PCA (or file) normals are used.
 
     Returns
     -------
     (n, 3) ndarray
     """
+    if shape.is_point_cloud:
+        return shape.vertex_normals
     fn = shape.face_normals
     acc = np.zeros((shape.n_vertices, 3))
     for c in range(3):

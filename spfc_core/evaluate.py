@@ -5,7 +5,8 @@ Geodesic errors
 For a part vertex ``x`` with predicted image ``pred[x]`` and ground-truth image ``gt[x]`` on the
 full shape ``Y``, the error is ``e(x) = d_Y(pred[x], gt[x]) / sqrt(area(Y))`` (Kim, Lipman and
 Funkhouser 2011; the normalisation uses the full shape's own area, so it does not depend on the
-units). Geodesic distances come from the heat method of potpourri3d
+units). Geodesic distances come from the heat method of potpourri3d (its point-cloud solver for a
+point-cloud full shape)
 (``MeshHeatMethodDistanceSolver``, intrinsic-Delaunay "robust" operators), built **once** per
 :class:`GeodesicEvaluator` and reused for every source vertex. Distances are read from the row
 of the ground-truth vertex, so rows are shared by every prediction evaluated against the same
@@ -171,7 +172,10 @@ class GeodesicEvaluator:
             v = np.ascontiguousarray(self.full.vertices, dtype=np.float64)
             f = np.ascontiguousarray(self.full.faces, dtype=np.int64)
             try:
-                self._solver = pp3d.MeshHeatMethodDistanceSolver(v, f, t_coef=self.t_coef)
+                if self.full.is_point_cloud:
+                    self._solver = pp3d.PointCloudHeatSolver(v, t_coef=self.t_coef)
+                else:
+                    self._solver = pp3d.MeshHeatMethodDistanceSolver(v, f, t_coef=self.t_coef)
             except Exception as exc:  # geometry-central raises RuntimeError on broken meshes
                 raise MeshError(
                     self.full.source,

@@ -265,7 +265,7 @@ def write_segmentation_ply(
     Notes
     -----
     Vertex element: ``float x, y, z``, ``int label``, ``uchar red, green, blue``; face
-    element: ``list uchar int vertex_indices``.
+    element: ``list uchar int vertex_indices`` (none for a point cloud: a PLY point cloud).
     """
     lab = np.asarray(labels)
     n = full.n_vertices
@@ -279,7 +279,12 @@ def write_segmentation_ply(
         "ply\nformat binary_little_endian 1.0\ncomment written by spfc\n"
         f"element vertex {n}\nproperty float x\nproperty float y\nproperty float z\n"
         "property int label\nproperty uchar red\nproperty uchar green\nproperty uchar blue\n"
-        f"element face {full.n_faces}\nproperty list uchar int vertex_indices\nend_header\n"
+        + (
+            ""
+            if full.is_point_cloud
+            else f"element face {full.n_faces}\nproperty list uchar int vertex_indices\n"
+        )
+        + "end_header\n"
     ).encode("ascii")
     vdt = np.dtype(
         [

@@ -29,6 +29,7 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from .errors import MeshError, MeshWarning
+from .pointcloud import POINT_CLOUD_SUFFIXES, load_point_cloud, ply_has_faces
 
 log = logging.getLogger(__name__)
 
@@ -73,6 +74,9 @@ def read_bytes(path: str | Path) -> bytes:
 def load_mesh(path: str | Path, name: str | None = None) -> Shape:
     """Load a triangle mesh from OFF, PLY, OBJ or STL, optionally gzip-compressed.
 
+    Point clouds (``.xyz``, ``.pts``, ``.npy`` and ``.ply`` without faces) load as point-cloud
+    shapes, see :mod:`spfc_core.pointcloud`.
+
     Parameters
     ----------
     path : str or Path
@@ -92,16 +96,18 @@ def load_mesh(path: str | Path, name: str | None = None) -> Shape:
     """
     p = Path(path)
     ext, _ = mesh_format(p)
-    if ext not in SUPPORTED_SUFFIXES:
+    if ext not in SUPPORTED_SUFFIXES + POINT_CLOUD_SUFFIXES:
         raise MeshError(
             p,
             f"unsupported mesh format {ext or '(none)'!r}; expected one of "
-            + ", ".join(SUPPORTED_SUFFIXES)
+            + ", ".join(SUPPORTED_SUFFIXES + POINT_CLOUD_SUFFIXES)
             + " (optionally .gz)",
         )
     data = read_bytes(p)
     if not data.strip():
         raise MeshError(p, "file is empty")
+    if ext in POINT_CLOUD_SUFFIXES or (ext == ".ply" and not ply_has_faces(data)):
+        return load_point_cloud(p, name, data)
     if ext == ".off":
         verts, faces = _parse_off(data, p)
     else:
@@ -354,6 +360,8 @@ class Shape:
         File index of each vertex (identity unless unreferenced vertices were removed).
     n_source_vertices : int, optional
         Number of vertices in the source file (≥ n when some were removed).
+    point_normals : (n, 3) ndarray, optional
+        Normals of a point cloud given by its file (estimated when ``None``).
 
     Notes
     -----
@@ -361,6 +369,9 @@ class Shape:
     the problem's common scale (the full shape's area becomes 1). Every derived quantity
     (areas, mass, stiffness, eigenpairs) is computed on first use and cached; the arrays are
     treated as immutable.
+
+    A shape without faces is a point cloud (:attr:`is_point_cloud`): its operators, normals,
+    adjacency and boundary come from :mod:`spfc_core.pointcloud`.
     """
 
     vertices: FloatArray
@@ -369,6 +380,7 @@ class Shape:
     source: str = "<array>"
     vertex_ids: IntArray | None = None
     n_source_vertices: int | None = None
+    point_normals: FloatArray | None = field(default=None, repr=False)
     _eig_cache: dict = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
@@ -424,6 +436,7 @@ class Shape:
             self.source,
             self.vertex_ids,
             self.n_source_vertices,
+            self.point_normals,
         )
 
     def submesh(self, vertex_mask: NDArray, name: str | None = None) -> tuple[Shape, IntArray]:
@@ -437,6 +450,17 @@ class Shape:
             Index in this shape of every vertex of the sub-mesh.
         """
         mask = np.asarray(vertex_mask, dtype=bool)
+        if self.is_point_cloud:
+            kept = np.flatnonzero(mask)
+            normals = self.vertex_normals[kept]  # the sub-cloud keeps this cloud's orientation
+            sub = Shape(
+                self.vertices[kept],
+                self.faces,
+                name or f"{self.name}_sub",
+                self.source,
+                point_normals=normals,
+            )
+            return sub, kept
         fmask = mask[self.faces].all(axis=1)
         faces = self.faces[fmask]
         kept = np.unique(faces.ravel())
@@ -454,6 +478,11 @@ class Shape:
     @property
     def n_faces(self) -> int:
         return int(self.faces.shape[0])
+
+    @property
+    def is_point_cloud(self) -> bool:
+        """True for a shape without faces (a point cloud)."""
+        return self.n_faces == 0
 
     def to_file_index(self, idx: NDArray) -> IntArray:
         """Map vertex indices of this shape to indices in its source file (−1 stays −1)."""
@@ -481,6 +510,8 @@ class Shape:
     @cached_property
     def area(self) -> float:
         """Total surface area."""
+        if self.is_point_cloud:
+            return float(self.mass.sum())
         return float(self.face_areas.sum())
 
     @cached_property
@@ -493,7 +524,12 @@ class Shape:
 
     @cached_property
     def vertex_normals(self) -> FloatArray:
-        """(n, 3) area-weighted unit vertex normals."""
+        """(n, 3) area-weighted unit vertex normals (point clouds: the file's or oriented PCA)."""
+        if self.is_point_cloud:
+            from .pointcloud import estimate_normals
+
+            given = self.point_normals
+            return estimate_normals(self.vertices) if given is None else given
         acc = np.zeros_like(self.vertices)
         weighted = self.face_normals * self.face_areas[:, None]
         for c in range(3):
@@ -504,6 +540,8 @@ class Shape:
     @cached_property
     def mass(self) -> FloatArray:
         """(n,) lumped mass: one third of the area of the incident faces."""
+        if self.is_point_cloud:
+            return self._point_cloud_operators[1]
         m = np.bincount(
             self.faces.ravel(),
             weights=np.repeat(self.face_areas / 3.0, 3),
@@ -516,12 +554,26 @@ class Shape:
         """(n, n) positive semi-definite cotangent stiffness matrix (½ cot weights)."""
         from .spectral import cotangent_stiffness
 
+        if self.is_point_cloud:
+            return self._point_cloud_operators[0]
+
         return cotangent_stiffness(self.vertices, self.faces)
 
     # ---- topology ------------------------------------------------------------------------
 
     @cached_property
+    def _point_cloud_operators(self) -> tuple[sp.csr_matrix, FloatArray]:
+        from .pointcloud import point_cloud_operators
+
+        return point_cloud_operators(self.vertices, self.source)
+
+    @cached_property
     def _edge_face_counts(self) -> tuple[IntArray, IntArray]:
+        if self.is_point_cloud:  # the symmetrised k-NN graph; no boundary or non-manifold edges
+            from .pointcloud import knn_edges
+
+            edges = knn_edges(self.vertices)
+            return edges, np.full(len(edges), 2, dtype=np.int64)
         f = self.faces
         e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
         e.sort(axis=1)
@@ -549,7 +601,11 @@ class Shape:
 
     @cached_property
     def boundary_vertices(self) -> IntArray:
-        """(b,) sorted indices of vertices on a boundary edge."""
+        """(b,) sorted indices of vertices on a boundary edge (point clouds: detected)."""
+        if self.is_point_cloud:
+            from .pointcloud import detect_boundary
+
+            return detect_boundary(self.vertices, self.vertex_normals)
         return np.unique(self.boundary_edges.ravel())
 
     @cached_property

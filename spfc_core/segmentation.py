@@ -80,6 +80,12 @@ class MumfordShah:
         if not delta >= 0:
             raise InputError("delta", f"must be >= 0, got {delta}")
         self.n = full.n_vertices
+        self._cloud = None
+        if full.is_point_cloud:  # the same term on the robust Laplacian's weights
+            from .pointcloud import PointCloudMumfordShah
+
+            self._cloud = PointCloudMumfordShah(full, sigma, delta)
+            return
         self.faces = np.asarray(full.faces, dtype=np.int64)
         x = full.vertices
         e1 = x[self.faces[:, 1]] - x[self.faces[:, 0]]
@@ -104,6 +110,8 @@ class MumfordShah:
         energy : float
         grad : (n,) ndarray
         """
+        if self._cloud is not None:
+            return self._cloud.energy_and_grad(z)
         z = np.asarray(z, dtype=np.float64)
         if z.shape != (self.n,):
             raise InputError("z", f"expected shape ({self.n},), got {z.shape}")
