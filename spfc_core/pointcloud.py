@@ -146,11 +146,11 @@ def _parse_ply_cloud(data: bytes, path: Path) -> tuple[FloatArray, FloatArray | 
     normals = None
     try:
         vdata = loaded.metadata["_ply_raw"]["vertex"]["data"]
-        if all(c in vdata for c in ("nx", "ny", "nz")):
-            normals = np.stack(
-                [np.asarray(vdata[c], dtype=np.float64) for c in ("nx", "ny", "nz")], 1
-            )
-    except (AttributeError, KeyError, TypeError):
+        names = vdata.dtype.names if hasattr(vdata, "dtype") else tuple(vdata.keys())
+        if names and all(c in names for c in ("nx", "ny", "nz")):
+            cols = [np.asarray(vdata[c], dtype=np.float64).reshape(-1) for c in ("nx", "ny", "nz")]
+            normals = np.stack(cols, axis=1)
+    except (AttributeError, KeyError, TypeError, ValueError):
         normals = None
     if normals is not None and normals.shape != verts.shape:
         normals = None

@@ -1,0 +1,341 @@
+"""Point clouds: readers, normals, boundary, operators, geodesics, MS term, export, matching."""
+
+from __future__ import annotations
+
+import gzip
+import math
+
+import numpy as np
+import pytest
+import trimesh
+
+from spfc_core import load_mesh
+from spfc_core import pointcloud as pc
+from spfc_core.datasets import GroundTruth, make_multipart
+from spfc_core.errors import MeshError, MeshWarning
+from spfc_core.evaluate import GeodesicEvaluator, summarize_errors
+from spfc_core.export import read_segmentation_ply, write_segmentation_ply
+from spfc_core.mesh import Shape
+from spfc_core.pipeline import fast_test_config, match
+from spfc_core.segmentation import MumfordShah
+
+from .meshgen import grid
+
+
+def fibonacci_sphere(n: int = 2000, radius: float = 1.0) -> np.ndarray:
+    """Near-uniform points on a sphere (golden-angle spiral)."""
+    i = np.arange(n) + 0.5
+    z = 1.0 - 2.0 * i / n
+    r = np.sqrt(1.0 - z * z)
+    phi = math.pi * (3.0 - math.sqrt(5.0)) * i
+    return radius * np.c_[r * np.cos(phi), r * np.sin(phi), z]
+
+
+def jittered_patch(n: int = 40, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """A gently curved unit square patch on a jittered grid; returns (points, on_edge)."""
+    rng = np.random.default_rng(seed)
+    u, v = np.meshgrid(np.linspace(0, 1, n), np.linspace(0, 1, n))
+    uv = np.c_[u.ravel(), v.ravel()]
+    on_edge = (uv.min(axis=1) == 0) | (uv.max(axis=1) == 1)
+    h = 0.2 / (n - 1)
+    uv[~on_edge] += rng.uniform(-h, h, size=(int((~on_edge).sum()), 2))
+    pts = np.c_[uv, 0.1 * np.sin(2.0 * uv[:, 0]) * np.cos(1.5 * uv[:, 1])]
+    return pts, on_edge
+
+
+def write_lines(path, rows, header: str | None = None) -> None:
+    lines = [] if header is None else [header]
+    lines += [" ".join(f"{x:.9g}" for x in r) for r in rows]
+    path.write_text("\n".join(lines) + "\n")
+
+
+def ply_ascii(points, normals=None, faces: int | None = None) -> str:
+    props = "".join(f"property float {c}\n" for c in "xyz")
+    if normals is not None:
+        props += "".join(f"property float n{c}\n" for c in "xyz")
+    face = "" if faces is None else f"element face {faces}\nproperty list uchar int vertex_indices\n"
+    head = f"ply\nformat ascii 1.0\nelement vertex {len(points)}\n{props}{face}end_header\n"
+    data = points if normals is None else np.hstack([points, normals])
+    return head + "\n".join(" ".join(f"{x:.9g}" for x in r) for r in data) + "\n"
+
+
+@pytest.fixture(scope="module")
+def sphere_points():
+    pts = fibonacci_sphere(1500)
+    return pts, pts.copy()  # outward unit normals
+
+
+# ---- readers -----------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("with_normals", [False, True])
+@pytest.mark.parametrize("fmt", ["xyz", "pts", "npy", "ply", "xyz.gz"])
+def test_reader_formats_with_and_without_normals(tmp_path, sphere_points, fmt, with_normals):
+    pts, nrm = sphere_points
+    path = tmp_path / f"ball.{fmt}"
+    rows = np.hstack([pts, nrm]) if with_normals else pts
+    if fmt == "npy":
+        np.save(path, rows)
+    elif fmt == "ply":
+        path.write_text(ply_ascii(pts, nrm if with_normals else None))
+    elif fmt == "pts":  # Leica style: a count first
+        write_lines(path, rows, header=str(len(pts)))
+    else:
+        text = "\n".join(" ".join(f"{x:.9g}" for x in r) for r in rows) + "\n"
+        path.write_bytes(gzip.compress(text.encode()) if fmt.endswith(".gz") else text.encode())
+    shape = load_mesh(path)
+    assert shape.is_point_cloud and shape.n_faces == 0
+    assert shape.name == "ball"
+    np.testing.assert_allclose(shape.vertices, pts, atol=1e-6)
+    if with_normals:
+        np.testing.assert_allclose(shape.point_normals, nrm, atol=1e-5)
+    else:
+        assert shape.point_normals is None
+    assert np.all(np.einsum("ij,ij->i", shape.vertex_normals, pts) > 0.9)
+
+
+def test_text_reader_ignores_colour_columns(tmp_path, sphere_points):
+    pts, _ = sphere_points
+    rgb = np.tile([200.0, 10.0, 30.0], (len(pts), 1))
+    path = tmp_path / "scan.pts"
+    write_lines(path, np.hstack([pts, np.ones((len(pts), 1)), rgb]), header=str(len(pts)))
+    shape = load_mesh(path)
+    assert shape.point_normals is None
+    np.testing.assert_allclose(shape.vertices, pts, atol=1e-6)
+
+
+def test_ply_with_faces_is_still_a_mesh(tmp_path):
+    m = trimesh.creation.icosphere(subdivisions=2)
+    path = tmp_path / "mesh.ply"
+    m.export(path)
+    shape = load_mesh(path)
+    assert not shape.is_point_cloud and shape.n_faces == len(m.faces)
+
+
+@pytest.mark.parametrize(
+    "name, content, problem",
+    [
+        ("empty.xyz", "", "empty"),
+        ("words.xyz", "1 2 three\n" * 30, "non-numeric"),
+        ("ragged.xyz", "1 2 3\n" * 20 + "1 2\n", "values"),
+        ("two.xyz", "1 2\n" * 20, "at least 'x y z'"),
+        ("few.xyz", "0 0 0\n1 0 0\n0 1 0\n", "at least"),
+        ("nan.xyz", "".join(f"{i} {i % 7} {i % 3}\n" for i in range(30)) + "nan 0 0\n", "NaN"),
+        ("same.xyz", "1 1 1\n" * 30, "coincide"),
+        ("bad.ply", "ply\nformat ascii 1.0\nelement vertex 40\nend_header\n1 2\n", "PLY"),
+        ("bin.xyz", b"\xff\xfe\x00garbage", "text"),
+    ],
+)
+def test_bad_point_cloud_files_name_the_file(tmp_path, name, content, problem):
+    path = tmp_path / name
+    if isinstance(content, bytes):
+        path.write_bytes(content)
+    else:
+        path.write_text(content)
+    with pytest.raises(MeshError) as info:
+        load_mesh(path)
+    assert str(path) in str(info.value)
+    assert problem in str(info.value)
+
+
+@pytest.mark.parametrize(
+    "array, problem",
+    [
+        (np.zeros((30, 4)), "(n, 3)"),
+        (np.zeros(30), "(n, 3)"),
+        (np.array([["a", "b", "c"]] * 30), "numeric"),
+    ],
+)
+def test_bad_npy_files_name_the_file(tmp_path, array, problem):
+    path = tmp_path / "cloud.npy"
+    np.save(path, array)
+    with pytest.raises(MeshError) as info:
+        load_mesh(path)
+    assert str(path) in str(info.value) and problem in str(info.value)
+
+
+def test_pickled_npy_is_refused(tmp_path):
+    path = tmp_path / "obj.npy"
+    np.save(path, np.array([{"a": 1}] * 30, dtype=object), allow_pickle=True)
+    with pytest.raises(MeshError, match="obj.npy"):
+        load_mesh(path)
+
+
+def test_unusable_file_normals_warn_and_are_estimated(tmp_path, sphere_points):
+    pts, nrm = sphere_points
+    nrm = nrm.copy()
+    nrm[5] = 0.0
+    path = tmp_path / "cloud.npy"
+    np.save(path, np.hstack([pts, nrm]))
+    with pytest.warns(MeshWarning, match="normals"):
+        shape = load_mesh(path)
+    assert shape.point_normals is None
+    assert np.all(np.einsum("ij,ij->i", shape.vertex_normals, pts) > 0.9)
+
+
+# ---- normals and boundary ----------------------------------------------------------------
+
+
+def test_pca_normals_are_oriented_outward_on_a_sphere(sphere_points):
+    pts, _ = sphere_points
+    nrm = pc.estimate_normals(pts)
+    np.testing.assert_allclose(np.linalg.norm(nrm, axis=1), 1.0, atol=1e-9)
+    assert np.all(np.einsum("ij,ij->i", nrm, pts) > 0.95)
+
+
+def test_orientation_survives_random_initial_signs_on_a_torus():
+    m = trimesh.creation.torus(major_radius=1.0, minor_radius=0.3, major_sections=64)
+    pts = np.asarray(m.vertices)
+    rng = np.random.default_rng(1)
+    scrambled = pc.pca_normals(pts) * rng.choice([-1.0, 1.0], size=(len(pts), 1))
+    nrm = pc.orient_normals(pts, scrambled)
+    ring = pts.copy()
+    ring[:, 2] = 0.0
+    ring /= np.linalg.norm(ring, axis=1, keepdims=True)
+    outward = pts - ring  # from the tube's core circle
+    assert np.all(np.einsum("ij,ij->i", nrm, outward) > 0)
+
+
+def test_orientation_is_consistent_on_an_open_patch():
+    pts, _ = jittered_patch()
+    nrm = pc.estimate_normals(pts)
+    assert np.all(nrm[:, 2] > 0.9) or np.all(nrm[:, 2] < -0.9)
+
+
+def test_boundary_of_an_open_patch_is_its_edge():
+    pts, on_edge = jittered_patch()
+    found = np.zeros(len(pts), dtype=bool)
+    found[pc.detect_boundary(pts, pc.estimate_normals(pts))] = True
+    np.testing.assert_array_equal(found, on_edge)
+
+
+def test_closed_surfaces_have_no_boundary(sphere_points):
+    pts, nrm = sphere_points
+    assert len(pc.detect_boundary(pts, nrm)) == 0
+    cloud = pc.point_cloud_shape(pts)
+    assert len(cloud.boundary_vertices) == 0 and len(cloud.interior_vertices) == len(pts)
+
+
+def test_sub_cloud_boundary_and_normals(sphere_points):
+    pts, _ = sphere_points
+    cloud = pc.point_cloud_shape(pts)
+    sub, kept = cloud.submesh(pts[:, 2] > 0.0)
+    np.testing.assert_array_equal(kept, np.flatnonzero(pts[:, 2] > 0.0))
+    np.testing.assert_allclose(sub.vertex_normals, cloud.vertex_normals[kept])
+    b = sub.vertices[sub.boundary_vertices]
+    assert len(b) > 0.8 * 2 * math.pi / math.sqrt(4 * math.pi / len(pts))  # the equator
+    assert np.all(b[:, 2] < 0.15)
+
+
+# ---- operators, geodesics ----------------------------------------------------------------
+
+
+def test_sphere_cloud_area_and_spectrum(sphere_points):
+    pts, _ = sphere_points
+    cloud = pc.point_cloud_shape(pts)
+    assert cloud.area == pytest.approx(4 * math.pi, rel=0.02)
+    evals, evecs = cloud.eigenpairs(4)
+    assert abs(evals[0]) < 1e-6
+    np.testing.assert_allclose(evals[1:], 2.0, rtol=0.05)  # l(l + 1) for l = 1
+    np.testing.assert_allclose(evecs.T @ (cloud.mass[:, None] * evecs), np.eye(4), atol=1e-8)
+
+
+def test_dirichlet_spectrum_of_a_square_patch():
+    pts, _ = jittered_patch(n=40)
+    pts[:, 2] = 0.0
+    cloud = pc.point_cloud_shape(pts)
+    lam = cloud.dirichlet_eigenpairs(3)[0]
+    # Unit square: pi^2 (a^2 + b^2) = 2 pi^2, 5 pi^2, 5 pi^2. The boundary points lie on the
+    # square's edge, as mesh boundary vertices do.
+    np.testing.assert_allclose(lam, math.pi**2 * np.array([2.0, 5.0, 5.0]), rtol=0.06)
+
+
+def test_heat_geodesics_on_a_sphere_cloud(sphere_points):
+    pts, _ = sphere_points
+    cloud = pc.point_cloud_shape(pts)
+    ev = GeodesicEvaluator(cloud)
+    top = int(np.argmax(pts[:, 2]))
+    d = ev.distances_from([top])[0]
+    exact = np.arccos(np.clip(pts @ pts[top], -1, 1))
+    assert np.mean(np.abs(d - exact)) < 0.05
+    assert pc.heat_geodesic_diameter(cloud) == pytest.approx(math.pi, rel=0.05)
+
+
+# ---- Mumford-Shah --------------------------------------------------------------------------
+
+
+def test_point_cloud_mumford_shah_gradient_and_length():
+    # Jittered: on an exact grid the cocircular neighbourhoods make robust-laplacian's local
+    # triangulations overlap (area 1.33 instead of 1).
+    square = grid(41)
+    rng = np.random.default_rng(3)
+    inner = (square.vertices[:, :2].min(axis=1) > 0) & (square.vertices[:, :2].max(axis=1) < 1)
+    v = square.vertices.copy()
+    v[inner, :2] += rng.uniform(-0.004, 0.004, size=(int(inner.sum()), 2))
+    mesh = Shape.from_arrays(v, square.faces)
+    cloud = pc.as_point_cloud(mesh)
+    assert cloud.area == pytest.approx(1.0, rel=0.02)
+    ms_cloud, ms_mesh = MumfordShah(cloud), MumfordShah(mesh)
+    x = mesh.vertices[:, 0]
+    z = 3.0 * np.tanh((x - 0.5) / 0.08)  # a smooth step across the line x = 0.5
+    e_cloud, _ = ms_cloud.energy_and_grad(z)
+    e_mesh, _ = ms_mesh.energy_and_grad(z)
+    assert e_cloud == pytest.approx(e_mesh, rel=0.05)
+    # Gradient at a rough z (where flat, sqrt(· + δ²) is too curved for finite differences).
+    rng = np.random.default_rng(0)
+    z = z + rng.normal(scale=0.5, size=z.shape)
+    _, g = ms_cloud.energy_and_grad(z)
+    d = rng.normal(size=z.shape)
+    h = 1e-6
+    fd = (ms_cloud.energy_and_grad(z + h * d)[0] - ms_cloud.energy_and_grad(z - h * d)[0]) / (2 * h)
+    assert fd == pytest.approx(float(g @ d), rel=1e-5)
+
+
+# ---- export, end to end --------------------------------------------------------------------
+
+
+def test_segmentation_of_a_cloud_is_a_ply_point_cloud(tmp_path, sphere_points):
+    pts, _ = sphere_points
+    cloud = pc.point_cloud_shape(pts)
+    labels = (pts[:, 2] > 0).astype(np.int64)
+    path = tmp_path / "segmentation.ply"
+    write_segmentation_ply(path, cloud, labels)
+    assert b"element face" not in path.read_bytes()[:400]
+    verts, faces, lab, rgb = read_segmentation_ply(path)
+    assert faces.shape == (0, 3)
+    np.testing.assert_array_equal(lab, labels)
+    again = load_mesh(path)
+    assert again.is_point_cloud and again.n_vertices == len(pts)
+
+
+def capsule(bend: float = 0.0, count: int = 24) -> Shape:
+    """A capsule (~580 vertices), optionally bent (same vertices)."""
+    m = trimesh.creation.capsule(height=2.0, radius=0.5, count=[count, count])
+    v = np.asarray(m.vertices, dtype=float).copy()
+    v[:, 0] *= 1.3
+    if bend:
+        th = bend * v[:, 2]
+        v[:, 0] = v[:, 0] * np.cos(th)
+        v[:, 2] = v[:, 2] + 0.2 * bend * v[:, 2] ** 2
+    return Shape.from_arrays(v, m.faces, name="capsule")
+
+
+def test_point_cloud_matching_end_to_end_is_close_to_the_mesh(tmp_path):
+    full = capsule()
+    src = capsule(0.5)
+    prob = make_multipart(src, full, GroundTruth.from_map(np.arange(src.n_vertices)), m=2, seed=0)
+    cfg = fast_test_config()
+    ev = GeodesicEvaluator(full)
+    errors = {}
+    for kind in ("mesh", "cloud"):
+        f = full if kind == "mesh" else pc.as_point_cloud(full)
+        parts = prob.parts if kind == "mesh" else [pc.as_point_cloud(p) for p in prob.parts]
+        res = match(f, parts, cfg)
+        assert all(r.p2p.shape == (p.n_vertices,) for r, p in zip(res.parts, parts, strict=True))
+        errs = [ev.errors(r.p2p, g.vertex_map) for r, g in zip(res.parts, prob.gts, strict=True)]
+        errors[kind] = summarize_errors(np.concatenate(errs))["mean_geodesic_error"]
+        if kind == "cloud":
+            out = tmp_path / "seg.ply"
+            write_segmentation_ply(out, f, res.labels)
+            assert load_mesh(out).n_vertices == full.n_vertices
+    assert errors["cloud"] < max(2.0 * errors["mesh"], 0.05), errors
