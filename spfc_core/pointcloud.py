@@ -274,6 +274,26 @@ def validate_points(
     return pts, nrm / length[:, None]
 
 
+def unique_points(points: NDArray, source: str = "<array>") -> IntArray:
+    """Indices of the first occurrence of every distinct point, ascending.
+
+    Coincident points get no area in the point-cloud Laplacian, so they are merged; a
+    :class:`MeshWarning` says how many. The removed copies are file points the loader removed:
+    their rows in a ``.map`` are ``-1``, as for unreferenced mesh vertices.
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    _, first = np.unique(pts, axis=0, return_index=True)
+    first = np.sort(first).astype(np.int64)
+    if len(first) < len(pts):
+        warnings.warn(
+            f"{source}: merged {len(pts) - len(first)} coincident points (each kept once; the "
+            "removed copies get -1 in .map files)",
+            MeshWarning,
+            stacklevel=3,
+        )
+    return first
+
+
 def point_cloud_shape(
     points: NDArray,
     normals: NDArray | None = None,
@@ -287,30 +307,43 @@ def point_cloud_shape(
     points : (n, 3) ndarray
     normals : (n, 3) ndarray, optional
         Normals from the file; estimated by PCA and oriented when omitted.
+
+    Notes
+    -----
+    Coincident points are merged (:func:`unique_points`); ``vertex_ids`` gives the file index
+    of every kept point.
     """
     from .mesh import Shape
 
     pts, nrm = validate_points(points, normals, source)
+    keep = unique_points(pts, source)
+    if len(keep) < MIN_POINTS:
+        raise MeshError(source, f"point cloud has only {len(keep)} distinct points")
     return Shape(
-        pts,
+        pts[keep],
         np.zeros((0, 3), dtype=np.int64),
         name=name,
         source=source,
+        vertex_ids=keep,
         n_source_vertices=len(pts),
-        point_normals=nrm,
+        point_normals=None if nrm is None else nrm[keep],
     )
 
 
 def as_point_cloud(shape, name: str | None = None):
-    """The vertices of a mesh as a point cloud (faces dropped; same order and ids)."""
+    """The vertices of a mesh as a point cloud (faces dropped; same order and file ids).
+
+    Coincident vertices (seams of generated meshes) are merged, see :func:`unique_points`.
+    """
     from .mesh import Shape
 
+    keep = unique_points(shape.vertices, shape.source)
     return Shape(
-        shape.vertices,
+        shape.vertices[keep],
         np.zeros((0, 3), dtype=np.int64),
         name=name or shape.name,
         source=shape.source,
-        vertex_ids=shape.vertex_ids,
+        vertex_ids=shape.vertex_ids[keep],
         n_source_vertices=shape.n_source_vertices,
     )
 

@@ -14,7 +14,7 @@ from spfc_core import pointcloud as pc
 from spfc_core.datasets import GroundTruth, make_multipart
 from spfc_core.errors import MeshError, MeshWarning
 from spfc_core.evaluate import GeodesicEvaluator, summarize_errors
-from spfc_core.export import read_segmentation_ply, write_segmentation_ply
+from spfc_core.export import map_in_file_indices, read_segmentation_ply, write_segmentation_ply
 from spfc_core.mesh import Shape
 from spfc_core.pipeline import fast_test_config, match
 from spfc_core.segmentation import MumfordShah
@@ -49,12 +49,11 @@ def write_lines(path, rows, header: str | None = None) -> None:
     path.write_text("\n".join(lines) + "\n")
 
 
-def ply_ascii(points, normals=None, faces: int | None = None) -> str:
+def ply_ascii(points, normals=None) -> str:
     props = "".join(f"property float {c}\n" for c in "xyz")
     if normals is not None:
         props += "".join(f"property float n{c}\n" for c in "xyz")
-    face = "" if faces is None else f"element face {faces}\nproperty list uchar int vertex_indices\n"
-    head = f"ply\nformat ascii 1.0\nelement vertex {len(points)}\n{props}{face}end_header\n"
+    head = f"ply\nformat ascii 1.0\nelement vertex {len(points)}\n{props}end_header\n"
     data = points if normals is None else np.hstack([points, normals])
     return head + "\n".join(" ".join(f"{x:.9g}" for x in r) for r in data) + "\n"
 
@@ -159,6 +158,18 @@ def test_pickled_npy_is_refused(tmp_path):
     np.save(path, np.array([{"a": 1}] * 30, dtype=object), allow_pickle=True)
     with pytest.raises(MeshError, match="obj.npy"):
         load_mesh(path)
+
+
+def test_coincident_points_are_merged_with_a_warning(tmp_path, sphere_points):
+    pts, _ = sphere_points
+    path = tmp_path / "twice.xyz"
+    write_lines(path, np.vstack([pts, pts[:10]]))
+    with pytest.warns(MeshWarning, match="merged 10 coincident points"):
+        shape = load_mesh(path)
+    assert shape.n_vertices == len(pts) and shape.n_source_vertices == len(pts) + 10
+    np.testing.assert_array_equal(shape.vertex_ids, np.arange(len(pts)))
+    rows = map_in_file_indices(shape, shape, np.arange(shape.n_vertices))
+    assert len(rows) == len(pts) + 10 and np.all(rows[len(pts) :] == -1)
 
 
 def test_unusable_file_normals_warn_and_are_estimated(tmp_path, sphere_points):
@@ -308,16 +319,22 @@ def test_segmentation_of_a_cloud_is_a_ply_point_cloud(tmp_path, sphere_points):
     assert again.is_point_cloud and again.n_vertices == len(pts)
 
 
-def capsule(bend: float = 0.0, count: int = 24) -> Shape:
-    """A capsule (~580 vertices), optionally bent (same vertices)."""
-    m = trimesh.creation.capsule(height=2.0, radius=0.5, count=[count, count])
-    v = np.asarray(m.vertices, dtype=float).copy()
+def capsule(bend: float = 0.0) -> Shape:
+    """A capsule (~1600 vertices), optionally bent (same vertices).
+
+    Subdivided to short edges: trimesh's capsule has no vertices along its cylinder, which no
+    point cloud can stand for.
+    """
+    m = trimesh.creation.capsule(height=2.0, radius=0.5, count=[16, 16])
+    m.merge_vertices()
+    v, f = trimesh.remesh.subdivide_to_size(m.vertices, m.faces, max_edge=0.2)
+    v = np.asarray(v, dtype=float).copy()
     v[:, 0] *= 1.3
     if bend:
         th = bend * v[:, 2]
         v[:, 0] = v[:, 0] * np.cos(th)
         v[:, 2] = v[:, 2] + 0.2 * bend * v[:, 2] ** 2
-    return Shape.from_arrays(v, m.faces, name="capsule")
+    return Shape.from_arrays(v, f, name="capsule")
 
 
 def test_point_cloud_matching_end_to_end_is_close_to_the_mesh(tmp_path):
