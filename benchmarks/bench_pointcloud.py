@@ -10,13 +10,13 @@ The maps of every variant go to the same full-shape vertices, so all are scored 
 evaluator: mesh heat geodesics on the full mesh against the benchmark's ground truth
 (``err``, as ``spfc bench``). For the cloud variants the table also gives the error measured
 with point-cloud heat geodesics on the full cloud (``err_pc``, what a user without the mesh
-gets).
+gets; with ``--pc-geodesics``).
 
 Usage::
 
     SPFC_DATA=/path/to/data python benchmarks/bench_pointcloud.py OUT.json \\
         [--protocol shrec16|shrec16-multipart] [--classes cat,dog] [--per-class 2] \\
-        [--variants mesh,clouds]
+        [--variants mesh,clouds] [--names cuts_cat_shape_1,...] [--pc-geodesics]
 
 ``--per-class 2`` takes shape_1 and shape_2 of every class (development split). The data are
 research-only: write OUT.json outside the repository.
@@ -52,7 +52,7 @@ CLASSES = ["cat", "centaur", "david", "dog", "horse", "michael", "victoria", "wo
 VARIANTS = ("mesh", "clouds", "part-clouds")
 
 
-def run_variant(variant: str, lp, cfg: MatchConfig) -> dict:
+def run_variant(variant: str, lp, cfg: MatchConfig, pc_geodesics: bool) -> dict:
     full = as_point_cloud(lp.full) if variant == "clouds" else lp.full
     parts = lp.parts if variant == "mesh" else [as_point_cloud(p) for p in lp.parts]
     t0 = time.perf_counter()
@@ -69,7 +69,7 @@ def run_variant(variant: str, lp, cfg: MatchConfig) -> dict:
         parts=[p["mean_geodesic_error"] for p in ev["parts"]],
         boundary=[int(len(p.boundary_vertices)) for p in parts],
     )
-    if full.is_point_cloud:
+    if full.is_point_cloud and pc_geodesics:
         evc = GeodesicEvaluator(full)
         errs = [evc.errors(r.p2p, g.vertex_map) for r, g in zip(result.parts, lp.gts, strict=True)]
         row["err_pc"] = summarize_errors(np.concatenate(errs))["mean_geodesic_error"]
@@ -84,6 +84,12 @@ def main() -> None:
     ap.add_argument("--classes", default=",".join(CLASSES))
     ap.add_argument("--per-class", type=int, default=2, help="partials per class (default 2)")
     ap.add_argument("--parts", type=int, default=3, help="pieces per multi-part problem")
+    ap.add_argument("--names", default=None, help="comma-separated problem names to keep")
+    ap.add_argument(
+        "--pc-geodesics",
+        action="store_true",
+        help="also score the cloud variants with point-cloud heat geodesics (slower)",
+    )
     ap.add_argument("--data", default=None, help="data folder (default: $SPFC_DATA)")
     args = ap.parse_args()
     warnings.filterwarnings("ignore")
@@ -102,11 +108,15 @@ def main() -> None:
     )
     cfg = MatchConfig()
     report: dict = {"protocol": args.protocol, "config": cfg.to_dict(), "rows": {}}
-    for prob in list_problems(spec):
+    probs = list_problems(spec)
+    if args.names:
+        keep = set(args.names.split(","))
+        probs = [p for p in probs if p.name in keep]
+    for prob in probs:
         lp = load_problem(prob)
         rows = {}
         for v in variants:
-            rows[v] = run_variant(v, lp, cfg)
+            rows[v] = run_variant(v, lp, cfg, args.pc_geodesics)
             extra = f" (pc geodesics {100 * rows[v]['err_pc']:.2f})" if "err_pc" in rows[v] else ""
             print(
                 f"{prob.name:32s} {v:12s} err {100 * rows[v]['err']:6.2f}{extra} "

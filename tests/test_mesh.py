@@ -90,7 +90,7 @@ def test_garbage_binary_ply(tmp_path):
 def test_missing_file_and_bad_suffix(tmp_path):
     with pytest.raises(MeshError, match="does not exist"):
         load_mesh(tmp_path / "nope.off")
-    p = tmp_path / "x.xyz"
+    p = tmp_path / "x.abc"
     p.write_text("1 2 3")
     with pytest.raises(MeshError, match="unsupported mesh format"):
         load_mesh(p)

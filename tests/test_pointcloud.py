@@ -14,7 +14,12 @@ from spfc_core import pointcloud as pc
 from spfc_core.datasets import GroundTruth, make_multipart
 from spfc_core.errors import MeshError, MeshWarning
 from spfc_core.evaluate import GeodesicEvaluator, summarize_errors
-from spfc_core.export import map_in_file_indices, read_segmentation_ply, write_segmentation_ply
+from spfc_core.export import (
+    export_result,
+    map_in_file_indices,
+    read_segmentation_ply,
+    write_segmentation_ply,
+)
 from spfc_core.mesh import Shape
 from spfc_core.pipeline import fast_test_config, match
 from spfc_core.segmentation import MumfordShah
@@ -68,12 +73,27 @@ def sphere_points():
 
 
 @pytest.mark.parametrize("with_normals", [False, True])
-@pytest.mark.parametrize("fmt", ["xyz", "pts", "npy", "ply", "xyz.gz"])
+@pytest.mark.parametrize("fmt", ["xyz", "pts", "npy", "ply", "xyz.gz", "binary.ply"])
 def test_reader_formats_with_and_without_normals(tmp_path, sphere_points, fmt, with_normals):
     pts, nrm = sphere_points
     path = tmp_path / f"ball.{fmt}"
     rows = np.hstack([pts, nrm]) if with_normals else pts
-    if fmt == "npy":
+    if fmt == "binary.ply":
+        path = tmp_path / "ball.ply"
+        if with_normals:
+            fields = [(c, "<f4") for c in ("x", "y", "z", "nx", "ny", "nz")]
+            data = np.empty(len(pts), dtype=fields)
+            for j, c in enumerate("xyz"):
+                data[c], data["n" + c] = pts[:, j], nrm[:, j]
+            head = (
+                f"ply\nformat binary_little_endian 1.0\nelement vertex {len(pts)}\n"
+                + "".join(f"property float {c}\n" for c in ("x", "y", "z", "nx", "ny", "nz"))
+                + "end_header\n"
+            )
+            path.write_bytes(head.encode() + data.tobytes())
+        else:
+            trimesh.PointCloud(pts).export(path)
+    elif fmt == "npy":
         np.save(path, rows)
     elif fmt == "ply":
         path.write_text(ply_ascii(pts, nrm if with_normals else None))
@@ -351,8 +371,21 @@ def test_point_cloud_matching_end_to_end_is_close_to_the_mesh(tmp_path):
         assert all(r.p2p.shape == (p.n_vertices,) for r, p in zip(res.parts, parts, strict=True))
         errs = [ev.errors(r.p2p, g.vertex_map) for r, g in zip(res.parts, prob.gts, strict=True)]
         errors[kind] = summarize_errors(np.concatenate(errs))["mean_geodesic_error"]
-        if kind == "cloud":
-            out = tmp_path / "seg.ply"
-            write_segmentation_ply(out, f, res.labels)
-            assert load_mesh(out).n_vertices == full.n_vertices
-    assert errors["cloud"] < max(2.0 * errors["mesh"], 0.05), errors
+        if kind == "cloud":  # exports: one .map row per part point, a PLY point cloud
+            files = export_result(tmp_path / "out", f, parts, res)
+            for i, part in enumerate(parts, start=1):
+                rows = np.loadtxt(files[f"map_{i}"], dtype=np.int64)
+                np.testing.assert_array_equal(rows, res.parts[i - 1].p2p)
+                assert len(rows) == part.n_vertices
+            seg = load_mesh(files["segmentation"])
+            assert seg.is_point_cloud and seg.n_vertices == full.n_vertices
+            np.testing.assert_array_equal(
+                read_segmentation_ply(files["segmentation"])[2], res.labels
+            )
+            # Each part's region on the full cloud has about the part's area.
+            for i, part in enumerate(parts, start=1):
+                region_area = f.mass[res.labels == i].sum()
+                assert 0.5 * part.area < region_area < 1.5 * part.area
+    # The capsule's symmetries and the fast configuration make both errors large (about 0.3
+    # here); the cloud's stays close to the mesh's.
+    assert errors["cloud"] < max(1.5 * errors["mesh"], 0.05), errors
