@@ -38,6 +38,8 @@ FLAG = "true or false"
 BAD = [
     ("blas_threads", "x", "an integer >= 1 or None"),
     ("blas_threads", 0, "an integer >= 1 or None"),
+    ("working_vertices", 500, "0 (match at input resolution) or an integer >= 1000"),
+    ("working_vertices", "big", "0 (match at input resolution) or an integer >= 1000"),
     ("solver.k", 0, INT_GE1),
     ("solver.k", 40.0, INT_GE1),
     ("solver.gamma1", -1.0, NONNEG),
@@ -225,6 +227,8 @@ def test_defaults_and_their_round_trip_pass() -> None:
         ("solver.proposal_select_knn", [1, 2], (1, 2)),
         ("refine.zoomout.k_end", None, None),
         ("blas_threads", None, None),
+        ("working_vertices", 0, 0),
+        ("working_vertices", np.int64(20000), 20000),
         ("refine.zoomout.rpmr_steps", 3, 3),
     ],
 )
