@@ -16,22 +16,23 @@ returns a :class:`~spfc_core.pipeline.MatchResult` on the input meshes:
   largest η;
 * point maps: one last nearest-neighbour step in the spectral domain at input resolution,
   with the working eigenbases interpolated to the input vertices and the functional map of the
-  refined working map (:func:`spectral_upsample`): every input part vertex gets an input full
-  vertex, finer than the working mesh resolves. The solver's map and the live progress maps
-  are composed instead (input part vertex → its nearest working vertex → mapped working full
-  vertex → nearest input full vertex).
+  refined working map (:func:`spectral_upsample`), among the input full vertices within
+  :data:`UPSAMPLE_RINGS` working rings of the working target: every input part vertex gets an
+  input full vertex, finer than the working mesh resolves, at a cost linear in the input
+  size. The solver's map and the live progress maps are composed instead (input part vertex
+  → its nearest working vertex → mapped working full vertex → nearest input full vertex).
 
 ``C`` and ``Q`` of the result stay in the working meshes' bases.
 
 Decimated meshes are checked (:func:`working_mesh_problems`): no degenerate or non-manifold
 face, the same number of connected components, boundary loops and the same Euler
-characteristic as the input, the area within 1 %, and every boundary within one mean working
-edge length of the input's boundary (a part's boundary sets its Dirichlet spectrum; the
-collapse may cut a corner of the boundary by up to about one working edge, which the working
-mesh cannot resolve anyway).
-Exactly collinear input vertices (e.g. a flat subdivision) make the collapse leave zero-area
-triangles; such an attempt is repeated once on a copy jittered by 1e-4 of the mean edge
-length, and a mesh that still fails is matched at input resolution with a warning.
+characteristic as the input, the area within 5 %, the working boundary on the input boundary
+(within half a working edge) and the input boundary within two working edges of the working
+one (a part's boundary sets its Dirichlet spectrum; the coarser polyline cuts sharp corners,
+by about one working edge on SHREC'16 cuts). Exactly collinear input vertices (e.g. a flat
+subdivision) make the collapse leave zero-area triangles, so the input is jittered by 1e-3 of
+its mean edge length first (1e-2 on a second attempt); a mesh that still fails is matched at
+input resolution with a warning.
 """
 
 from __future__ import annotations
@@ -67,12 +68,23 @@ log = logging.getLogger(__name__)
 PART_DENSITY_SLACK = 3.0
 #: A decimated part keeps at least this many vertices.
 MIN_PART_VERTICES = 1000
+#: fast-simplification aggressiveness, tried in order until the result has at most
+#: ``_MAX_OVERSHOOT`` times the target vertex count: a low value collapses closer to the
+#: quadric-error order and keeps better triangles (on a 90k SHREC'16 david the 1 % quantile of
+#: the triangle quality went 0.005 → 0.19 from 7 to 3, the native mesh has 0.23, and the
+#: working-resolution errors came close to the native ones) but may stop short of the target.
+_AGGRESSIVENESS = (3, 5, 7)
+_MAX_OVERSHOOT = 1.25
+#: Jitter of the decimation attempts, in units of the input's mean edge length.
+_JITTER = (1e-3, 1e-2)
 #: Nearest working vertices whose incident triangles are the projection candidates.
 _PROJECTION_NEIGHBOURS = 2
 #: Points per chunk of the projection (bounds the candidate arrays to some 50 MB).
 _PROJECTION_CHUNK = 20000
-#: Query rows per nearest-neighbour call of the upsampling, between cancel polls.
-_UPSAMPLE_CHUNK_ENTRIES = 1 << 25
+#: Input part vertices per chunk of the upsampling (between cancel polls).
+_UPSAMPLE_CHUNK = 4000
+#: Rings around a working target whose input vertices are the upsampling's candidates.
+UPSAMPLE_RINGS = 1
 
 
 # --------------------------------------------------------------------------------------------
@@ -140,9 +152,10 @@ def working_mesh_problems(original: Shape, reduced: Shape) -> list[str]:
 
     Checks: no zero-area or non-manifold face configuration (every boundary vertex on exactly
     two boundary edges), the same number of connected components and boundary loops, the same
-    Euler characteristic, the area within 1 %, and both boundaries within the reduced mesh's
-    mean edge length of each other (symmetric Hausdorff distance of the boundary vertices to
-    the other boundary polyline).
+    Euler characteristic, the area within 5 %; the working boundary vertices within half a
+    working edge (the reduced mesh's mean edge length) of the input boundary polyline, and the
+    input boundary vertices within two working edges of the working boundary (a coarser
+    polyline cuts the input's sharp corners).
     """
     problems = []
     scale = float(np.ptp(original.vertices, axis=0).max())
@@ -166,16 +179,21 @@ def working_mesh_problems(original: Shape, reduced: Shape) -> list[str]:
 
     if euler(reduced) != euler(original):
         problems.append(f"Euler characteristic {euler(reduced)} instead of {euler(original)}")
-    if abs(reduced.area / original.area - 1.0) > 0.01:
+    if abs(reduced.area / original.area - 1.0) > 0.05:
         problems.append(f"area changed by {100 * (reduced.area / original.area - 1):+.1f} %")
     if n_loops and n_loops == n_loops_in and not problems:
-        tol = mean_edge_length(reduced)
+        h = mean_edge_length(reduced)
         d_out = _boundary_distance(reduced.vertices[reduced.boundary_vertices], original).max()
         d_in = _boundary_distance(original.vertices[original.boundary_vertices], reduced).max()
-        if max(d_out, d_in) > tol:
+        if d_out > 0.5 * h:
             problems.append(
-                f"boundary moved by up to {max(d_out, d_in):.3g} (tolerance {tol:.3g}, one "
-                "working edge)"
+                f"a boundary vertex left the input boundary by {d_out:.3g} (tolerance "
+                f"{0.5 * h:.3g}, half a working edge)"
+            )
+        if d_in > 2.0 * h:
+            problems.append(
+                f"the boundary cut an input corner by {d_in:.3g} (tolerance {2 * h:.3g}, two "
+                "working edges)"
             )
     return problems
 
@@ -189,7 +207,7 @@ def decimate(shape: Shape, n_vertices: int, seed: int = 0) -> tuple[Shape | None
     n_vertices : int
         Target vertex count (the face target is scaled from the input's face/vertex ratio).
     seed : int
-        Seed of the jitter of the second attempt.
+        Seed of the jitter (see the module docstring).
 
     Returns
     -------
@@ -205,11 +223,14 @@ def decimate(shape: Shape, n_vertices: int, seed: int = 0) -> tuple[Shape | None
     verts = np.array(shape.vertices, dtype=np.float64, order="C")
     faces = np.array(shape.faces, dtype=np.int64, order="C")
     problems: list[str] = []
-    for attempt in range(2):
-        if attempt == 1:
-            rng = np.random.default_rng(seed)
-            verts = verts + (1e-4 * mean_edge_length(shape)) * rng.standard_normal(verts.shape)
-        v, f = fast_simplification.simplify(verts, faces, target_count=target_faces)
+    h = mean_edge_length(shape)
+    for attempt, jitter in enumerate(_JITTER):
+        rng = np.random.default_rng(seed + attempt)
+        moved = verts + (jitter * h) * rng.standard_normal(verts.shape)
+        for agg in _AGGRESSIVENESS:
+            v, f = fast_simplification.simplify(moved, faces, target_count=target_faces, agg=agg)
+            if len(v) <= _MAX_OVERSHOOT * n_vertices:
+                break
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", MeshWarning)
             try:
@@ -379,6 +400,22 @@ class Prolongation:
 # --------------------------------------------------------------------------------------------
 
 
+def candidate_matrix(work_full: Shape, full_prolong: Prolongation, rings: int) -> sp.csr_matrix:
+    """(n_work, n_input) 0/1 CSR matrix: row ``t`` lists the input full vertices whose nearest
+    working vertex lies within ``rings`` rings of working vertex ``t``."""
+    n_w = work_full.n_vertices
+    reach = sp.identity(n_w, format="csr")
+    for _ in range(rings):
+        reach = reach + reach @ work_full.adjacency
+    n_in = len(full_prolong.nearest_work)
+    member = sp.csr_matrix(
+        (np.ones(n_in), (full_prolong.nearest_work, np.arange(n_in))), shape=(n_w, n_in)
+    )
+    out = (reach @ member).tocsr()
+    out.sort_indices()
+    return out
+
+
 def spectral_upsample(
     evecs_part: NDArray,
     mass_part: NDArray,
@@ -386,16 +423,18 @@ def spectral_upsample(
     work_map: NDArray,
     part_prolong: Prolongation,
     full_prolong: Prolongation,
+    candidates: sp.csr_matrix,
     k_part: int,
     k_full: int,
-    target_mask: NDArray | None = None,
     cancel: Callable[[], bool] | None = None,
 ) -> NDArray[np.int64]:
     """The last ZoomOut step at input resolution, in the working bases interpolated there.
 
-    The functional map of the working map ``C = Φ_Xᵀ M_X Φ_Y[T]`` (``k_part × k_full``) is
-    kept, and every input part vertex goes to the input full vertex whose row of
-    ``(P_Y Φ_Y) Cᵀ`` is nearest to its row of ``P_X Φ_X``.
+    The functional map of the working map, ``C = Φ_Xᵀ M_X Φ_Y[T]`` (``k_part × k_full``), is
+    kept; every input part vertex goes to the input full vertex whose row of ``(P_Y Φ_Y) Cᵀ``
+    is nearest to its row of ``P_X Φ_X``, among the input vertices around the working target
+    of its nearest working vertex (``candidates``): a refinement below the working mesh's
+    resolution that never moves a point farther than the candidate rings.
 
     Parameters
     ----------
@@ -404,12 +443,12 @@ def spectral_upsample(
     mass_part : (n_x,) ndarray
     evecs_full : (n_y, K_y) ndarray
     work_map : (n_x,) int64 ndarray
-        Refined working map part → full (−1 rows are left out of the fit).
+        Refined working map part → full (−1 rows are left out of the fit and stay −1).
     part_prolong, full_prolong : Prolongation
+    candidates : (n_y, n_y_input) sparse CSR matrix
+        :func:`candidate_matrix`.
     k_part, k_full : int
         Sizes of the last ZoomOut step.
-    target_mask : (n_y_input,) bool ndarray, optional
-        Allowed input full vertices.
     cancel : callable, optional
 
     Returns
@@ -418,25 +457,36 @@ def spectral_upsample(
         Input full vertex of every input part vertex.
     """
     from .errors import Cancelled
-    from .knn import nearest_neighbors
     from .zoomout import fit_C
 
-    rows = np.flatnonzero(np.asarray(work_map) >= 0)
+    work_map = np.asarray(work_map, dtype=np.int64)
+    rows = np.flatnonzero(work_map >= 0)
     C = fit_C(evecs_part[:, :k_part], mass_part, evecs_full[:, :k_full], work_map[rows], rows=rows)
-    query = part_prolong.matrix @ evecs_part[:, :k_part]
-    targets = (
-        np.flatnonzero(target_mask)
-        if target_mask is not None
-        else np.arange(full_prolong.matrix.shape[0])
-    )
-    database = (full_prolong.matrix[targets] @ evecs_full[:, :k_full]) @ C.T
-    chunk = max(256, _UPSAMPLE_CHUNK_ENTRIES // max(1, len(database)))
-    out = np.empty(len(query), dtype=np.int64)
-    for s0 in range(0, len(query), chunk):
+    # float32: neighbouring input vertices differ in the 3rd-4th digit of their embeddings
+    query = np.asarray(part_prolong.matrix @ evecs_part[:, :k_part], dtype=np.float32)
+    database = (np.asarray(full_prolong.matrix @ evecs_full[:, :k_full]) @ C.T).astype(np.float32)
+    sq_norms = np.einsum("nd,nd->n", database, database)
+    target = work_map[part_prolong.nearest_work]  # working target of every input part vertex
+    out = np.full(len(query), -1, dtype=np.int64)
+    ok = np.flatnonzero(target >= 0)
+    indptr, indices = candidates.indptr, candidates.indices
+    for s0 in range(0, len(ok), _UPSAMPLE_CHUNK):
         if cancel is not None and cancel():
             raise Cancelled("cancelled by the user")
-        out[s0 : s0 + chunk] = nearest_neighbors(query[s0 : s0 + chunk], database, k=1)
-    return targets[out]
+        qi = ok[s0 : s0 + _UPSAMPLE_CHUNK]
+        t = target[qi]
+        counts = indptr[t + 1] - indptr[t]
+        owner = np.repeat(np.arange(len(qi)), counts)
+        start = np.repeat(indptr[t] - np.cumsum(counts) + counts, counts)
+        cand = indices[start + np.arange(int(counts.sum()))]
+        # ||d||² − 2 q·d (the query's own norm does not change its ranking)
+        d2 = sq_norms[cand] - 2.0 * np.einsum("cd,cd->c", database[cand], query[qi][owner])
+        first = np.r_[0, np.cumsum(counts)[:-1]]
+        best = d2 == np.repeat(np.minimum.reduceat(d2, first), counts)
+        hit = np.flatnonzero(best)
+        _, at = np.unique(owner[hit], return_index=True)  # lowest candidate index on ties
+        out[qi] = cand[hit[at]]
+    return out
 
 
 # --------------------------------------------------------------------------------------------
@@ -515,7 +565,6 @@ class WorkingProblem:
             For cancellation.
         """
         from .pipeline import MatchResult
-        from .refine import target_region
 
         t0 = time.perf_counter()
         reporter.emit("zoomout", message="carrying the maps to the input meshes")
@@ -523,6 +572,7 @@ class WorkingProblem:
         k = state.evecs_full.shape[1]
         refine_cfg = config.refine
         new_parts = []
+        candidates = None
         for i, (pr, prolong) in enumerate(zip(result.parts, self.part_prolongs, strict=True)):
             reporter.check()
             p2p_solver = prolong.vertex_map(pr.p2p_solver, self.full_prolong)
@@ -536,11 +586,8 @@ class WorkingProblem:
                 k_full = min(k, max(1, math.ceil(k_part * k / r - 1e-9)))
                 if refine_cfg.zoomout.k_full_max is not None:
                     k_full = min(k_full, int(refine_cfg.zoomout.k_full_max))
-                mask = None
-                if refine_cfg.non_colliding:
-                    region = target_region(state, i, refine_cfg.grow_rings)
-                    if region is not None:
-                        mask = (self.full_prolong.matrix @ region.astype(np.float64)) > 0
+                if candidates is None:
+                    candidates = candidate_matrix(self.work_full, self.full_prolong, UPSAMPLE_RINGS)
                 p2p = spectral_upsample(
                     state.evecs_parts[i],
                     state.parts[i].mass,
@@ -548,9 +595,9 @@ class WorkingProblem:
                     pr.p2p,
                     prolong,
                     self.full_prolong,
+                    candidates,
                     k_part,
                     k_full,
-                    target_mask=mask,
                     cancel=reporter.cancelled,
                 )
             new_parts.append(
