@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import gzip
 import math
+import warnings
 
 import numpy as np
 import pytest
 import trimesh
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from spfc_core import load_mesh
 from spfc_core import pointcloud as pc
@@ -389,3 +392,57 @@ def test_point_cloud_matching_end_to_end_is_close_to_the_mesh(tmp_path):
     # The capsule's symmetries and the fast configuration make both errors large (about 0.3
     # here); the cloud's stays close to the mesh's.
     assert errors["cloud"] < max(1.5 * errors["mesh"], 0.05), errors
+
+
+# ---- fuzzing -------------------------------------------------------------------------------
+
+CLOUD_FUZZ = settings(
+    max_examples=60,
+    deadline=None,
+    derandomize=True,
+    database=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+)
+
+
+@pytest.fixture(scope="module")
+def valid_cloud_files(tmp_path_factory):
+    """Valid small clouds in every format: suffix -> bytes."""
+    folder = tmp_path_factory.mktemp("clouds")
+    pts = fibonacci_sphere(60)
+    out = {
+        ".xyz": "\n".join(" ".join(f"{x:.6g}" for x in r) for r in pts).encode(),
+        ".pts": (f"{len(pts)}\n" + "\n".join(" ".join(map(str, r)) for r in pts)).encode(),
+        ".ply": trimesh.exchange.ply.export_ply(trimesh.PointCloud(pts), encoding="binary"),
+    }
+    npy = folder / "c.npy"
+    np.save(npy, np.hstack([pts, pts]))
+    out[".npy"] = npy.read_bytes()
+    return out
+
+
+@CLOUD_FUZZ
+@given(data=st.data())
+def test_cloud_readers_on_corrupted_files_raise_only_mesh_error(
+    tmp_path_factory, valid_cloud_files, data
+):
+    suffix = data.draw(st.sampled_from(sorted(valid_cloud_files)))
+    raw = bytearray(valid_cloud_files[suffix])
+    action = data.draw(st.sampled_from(["truncate", "flip", "garbage"]))
+    if action == "truncate":
+        raw = raw[: data.draw(st.integers(0, len(raw)))]
+    elif action == "flip":
+        for _ in range(data.draw(st.integers(1, 8))):
+            raw[data.draw(st.integers(0, len(raw) - 1))] = data.draw(st.integers(0, 255))
+    else:
+        raw = bytearray(data.draw(st.binary(max_size=300)))
+    path = tmp_path_factory.mktemp("fuzz") / f"cloud{suffix}"
+    path.write_bytes(bytes(raw))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            shape = load_mesh(path)
+        except MeshError as exc:
+            assert str(path) in str(exc)
+            return
+    assert shape.n_vertices >= pc.MIN_POINTS and np.isfinite(shape.vertices).all()
