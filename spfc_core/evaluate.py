@@ -5,9 +5,9 @@ Geodesic errors
 For a part vertex ``x`` with predicted image ``pred[x]`` and ground-truth image ``gt[x]`` on the
 full shape ``Y``, the error is ``e(x) = d_Y(pred[x], gt[x]) / sqrt(area(Y))`` (Kim, Lipman and
 Funkhouser 2011; the normalisation uses the full shape's own area, so it does not depend on the
-units). Geodesic distances come from the heat method of potpourri3d (its point-cloud solver for a
-point-cloud full shape)
-(``MeshHeatMethodDistanceSolver``, intrinsic-Delaunay "robust" operators), built **once** per
+units). Geodesic distances come from the heat method of potpourri3d
+(``MeshHeatMethodDistanceSolver``, intrinsic-Delaunay "robust" operators; ``PointCloudHeatSolver``
+for a point-cloud full shape), built **once** per
 :class:`GeodesicEvaluator` and reused for every source vertex. Distances are read from the row
 of the ground-truth vertex, so rows are shared by every prediction evaluated against the same
 ground truth, and a point's error never depends on the other points or on the cache.

@@ -428,7 +428,8 @@ class Shape:
     n_source_vertices : int, optional
         Number of vertices in the source file (≥ n when some were removed).
     point_normals : (n, 3) ndarray, optional
-        Normals of a point cloud given by its file (estimated when ``None``).
+        Normals of a point cloud, from its file or from the cloud it was cut from
+        (:meth:`submesh`); estimated and oriented when ``None``.
 
     Notes
     -----
