@@ -550,7 +550,8 @@ class Shape:
         to one vertex where coincident vertices were merged. Default: the inverse of
         ``vertex_ids``.
     point_normals : (n, 3) ndarray, optional
-        Normals of a point cloud given by its file (estimated when ``None``).
+        Normals of a point cloud, from its file or from the cloud it was cut from
+        (:meth:`submesh`); estimated and oriented when ``None``.
 
     Notes
     -----
