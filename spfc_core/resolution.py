@@ -120,29 +120,29 @@ def working_sizes(full: Shape, parts: list[Shape], working_vertices: int) -> lis
 
 
 def _boundary_distance(points: NDArray, shape: Shape) -> NDArray:
-    """(p,) distance of every point to the boundary polyline of ``shape`` (inf: no boundary)."""
+    """(p,) distance of every point to the boundary polyline of ``shape`` (inf: no boundary).
+
+    Exact over the 8 boundary edges with the nearest midpoints (enough for points near the
+    boundary, which is what the checks measure).
+    """
     be = shape.boundary_edges
     if len(be) == 0:
         return np.full(len(points), np.inf)
     a = shape.vertices[be[:, 0]]
     d = shape.vertices[be[:, 1]] - a
-    mid = a + 0.5 * d
-    half = 0.5 * float(np.linalg.norm(d, axis=1).max())
-    tree = cKDTree(mid)
     k = min(8, len(be))
-    _, idx = tree.query(points, k=k)
+    _, idx = cKDTree(a + 0.5 * d).query(points, k=k)
     idx = idx.reshape(len(points), k)
     aa, dd = a[idx], d[idx]
     t = np.einsum("pkd,pkd->pk", points[:, None] - aa, dd) / np.maximum(
         np.einsum("pkd,pkd->pk", dd, dd), 1e-300
     )
     closest = aa + np.clip(t, 0.0, 1.0)[..., None] * dd
-    dist = np.linalg.norm(points[:, None] - closest, axis=2).min(axis=1)
-    # a segment far from its midpoint's nearest neighbours can only be farther than ``half``
-    return np.where(np.isfinite(dist), dist, half)
+    return np.linalg.norm(points[:, None] - closest, axis=2).min(axis=1)
 
 
 def mean_edge_length(shape: Shape) -> float:
+    """Mean length of the unique edges of ``shape`` (its units)."""
     e = shape.edges
     return float(np.linalg.norm(shape.vertices[e[:, 0]] - shape.vertices[e[:, 1]], axis=1).mean())
 
@@ -664,7 +664,8 @@ def reduce_problem(
                 msg = (
                     f"{shape.source}: cannot decimate to {size} vertices ("
                     + "; ".join(problems)
-                    + f"); matching it at its input resolution ({shape.n_vertices} vertices)"
+                    + f"); matching it at its input resolution ({shape.n_vertices} vertices), "
+                    "which is slower: remesh it to fewer vertices to avoid that"
                 )
                 log.warning(msg)
                 warnings.warn(msg, MeshWarning, stacklevel=3)

@@ -10,6 +10,7 @@ import warnings
 import numpy as np
 import pytest
 import trimesh
+from threadpoolctl import threadpool_limits
 
 from spfc_core import Shape
 from spfc_core import resolution as res
@@ -290,8 +291,9 @@ def test_option_off_is_the_old_path(problems, native_result, monkeypatch) -> Non
     # the native problem: working_vertices = 0 and a working size above its size both give
     # exactly the solver + refinement result, with no working_resolution record
     cfg = _config(0)
-    state = solve(native.full, native.parts, cfg.solver)
-    maps = refine(state, cfg.refine)
+    with threadpool_limits(limits=cfg.blas_threads, user_api="blas"):  # as match() runs them
+        state = solve(native.full, native.parts, cfg.solver)
+        maps = refine(state, cfg.refine)
     with warnings.catch_warnings():
         warnings.simplefilter("error", MeshWarning)
         above = match(native.full, native.parts, dataclasses.replace(cfg, working_vertices=10000))
