@@ -17,8 +17,10 @@ largest barycentric weight. The meshes are written as OFF files into ``--workdir
 
 Every run is a fresh child process (``--child``) that loads the OFF files, runs
 ``match(full, parts, MatchConfig())`` (defaults: ``working_vertices = 10000``) and writes its
-maps and labels; its peak resident memory is the child's ``ru_maxrss`` (``os.wait4``). The
-native 10k problem is run with ``working_vertices = 0`` (the old path) in the same script.
+maps and labels; its peak resident memory is the child's ``ru_maxrss`` and its CPU time
+``ru_utime + ru_stime`` (``os.wait4``; single-threaded, so on a loaded machine the CPU seconds
+are what an idle machine's wall clock would show). The native 10k problem is run with
+``working_vertices = 0`` (the old path) in the same script.
 
 Accuracy (Kim protocol on the 10k null shape, heat-method geodesics, errors in units of
 sqrt(area)): a predicted vertex of a subdivided full shape is a barycentric point of a null
@@ -270,10 +272,10 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     print(f"machine: {platform.node()}, {os.cpu_count()} CPUs; load {os.getloadavg()}", flush=True)
     header = (
-        "| problem | s | n_full | n_parts | working | load+match s | match s | peak MB "
+        "| problem | s | n_full | n_parts | working | CPU s | load+match s | match s | peak MB "
         "| err_orig | err_all | IoU | load avg |"
     )
-    print(header + "\n|" + "---|" * 12, flush=True)
+    print(header + "\n|" + "---|" * 13, flush=True)
     for name in args.names.split(","):
         warnings.simplefilter("ignore")
         pair = ds.load(name)
@@ -315,7 +317,7 @@ def main(argv: list[str] | None = None) -> int:
                 )
                 print(
                     f"| {name} ({label}) | {s} | {out['n_full']} | "
-                    f"{'+'.join(map(str, out['n_parts']))} | {working} | "
+                    f"{'+'.join(map(str, out['n_parts']))} | {working} | {out['cpu_s']:.1f} | "
                     f"{out['wall_s']:.1f} | {out['match_s']:.1f} | {out['peak_rss_mb']:.0f} | "
                     f"{100 * out['err_orig']:.2f} | {100 * out['err_all']:.2f} | "
                     f"{out['iou']:.3f} | {' '.join(f'{x:.1f}' for x in out['load_avg'])} |",
