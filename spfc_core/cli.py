@@ -131,6 +131,7 @@ def _config_from_args(args: argparse.Namespace):
         if args.k < 1:
             raise InputError("--k", f"must be a positive number of eigenpairs, got {args.k}")
         cfg.solver.k = int(args.k)
+    cfg.check()
     return cfg
 
 
@@ -237,10 +238,10 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     from .export import check_output_folder, export_result
 
     t0 = time.perf_counter()
+    cfg = _config_from_args(args)  # a bad config fails before any mesh is read
     if args.output:
         check_output_folder(args.output, args.overwrite)
     problem = load_demo()
-    cfg = _config_from_args(args)
     print(
         f"demo: full {problem.full.n_vertices} vertices, {problem.n_parts} parts "
         f"({', '.join(f'{p.name} {p.n_vertices}' for p in problem.parts)}); "
@@ -286,6 +287,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         parts=args.parts,
         split_seed=args.split_seed,
         holes=args.holes,
+        split=args.split,
+        cross_subject=args.cross_subject,
     )
     bar = None
     if not args.quiet:
@@ -320,7 +323,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         if bar is not None:
             bar.close()
     line = (
-        f"{args.protocol} / {args.method} + {cfg.refine.method}: "
+        f"{args.protocol}{'' if args.split == 'all' else f' ({args.split} split)'} / "
+        f"{args.method} + {cfg.refine.method}: "
         f"{summary['n_problems']} problems, mean geodesic error "
         f"{_fmt(summary['mean_geodesic_error'])}, "
         f"<0.05 {_fmt(summary['frac_below_0.05'], '.1%')}, "
@@ -492,6 +496,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_demo)
 
     from .bench import METHODS, PROTOCOLS
+    from .datasets.splits import SPLITS
 
     p = add("bench", "run a benchmark protocol (resumable, parallel)")
     p.add_argument("protocol", choices=PROTOCOLS, help="benchmark protocol")
@@ -522,9 +527,25 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="at most N SHREC'16 partials per class (default: all)",
     )
-    p.add_argument("--parts", type=int, default=3, help="pieces per multi-part problem")
+    p.add_argument(
+        "--parts",
+        type=int,
+        default=3,
+        help="pieces per multi-part problem (faust-multipart: 1 = one partial fragment)",
+    )
     p.add_argument("--split-seed", type=int, default=0, help="seed of the multi-part split")
     p.add_argument("--holes", type=int, default=0, help="holes per piece (multi-part)")
+    p.add_argument(
+        "--split",
+        choices=SPLITS,
+        default="all",
+        help="SHREC'16 dev split (shapes 1, 2 and odd) or test split (even from 4; all FAUST_r)",
+    )
+    p.add_argument(
+        "--cross-subject",
+        action="store_true",
+        help="faust-multipart: match to scan 10((s+1) mod 10), another subject",
+    )
     p.add_argument("--method", choices=METHODS, default="spfc", help="method to benchmark")
     p.add_argument(
         "--refine",

@@ -27,7 +27,9 @@ Files written into ``outdir``
 ``report.json``
     ``parameters`` (``MatchConfig.to_dict()``), ``versions``, ``timings`` (seconds per stage),
     ``parts`` (name, vertices, file) and, when ground truth is given, ``evaluation``
-    (:func:`spfc_core.evaluate.evaluate_result`). Non-finite numbers are written as ``null``.
+    (:func:`spfc_core.evaluate.evaluate_result`), and ``working_resolution`` (input and working
+    vertex counts) when the match ran on decimated meshes. Non-finite numbers are written as
+    ``null``.
 
 Output folder
 -------------
@@ -314,7 +316,7 @@ def write_segmentation_ply(
     Notes
     -----
     Vertex element: ``float x, y, z``, ``int label``, ``uchar red, green, blue``; face
-    element: ``list uchar int vertex_indices``.
+    element: ``list uchar int vertex_indices`` (none for a point cloud: a PLY point cloud).
     """
     lab = np.asarray(labels)
     n = full.n_vertices
@@ -328,7 +330,12 @@ def write_segmentation_ply(
         "ply\nformat binary_little_endian 1.0\ncomment written by spfc\n"
         f"element vertex {n}\nproperty float x\nproperty float y\nproperty float z\n"
         "property int label\nproperty uchar red\nproperty uchar green\nproperty uchar blue\n"
-        f"element face {full.n_faces}\nproperty list uchar int vertex_indices\nend_header\n"
+        + (
+            ""
+            if full.is_point_cloud
+            else f"element face {full.n_faces}\nproperty list uchar int vertex_indices\n"
+        )
+        + "end_header\n"
     ).encode("ascii")
     vdt = np.dtype(
         [
@@ -590,6 +597,8 @@ def export_result(
         "timings": dict(result.timings),
         "scale": float(result.scale),
     }
+    if getattr(result, "working_resolution", None):
+        report["working_resolution"] = result.working_resolution
     for key, value in (report_extra or {}).items():
         if key == "timings" and isinstance(value, dict):
             report["timings"].update(value)

@@ -18,7 +18,8 @@ cotangent stiffness, ``S`` lumped mass). The potential is
 
 so ``V ≈ 0`` where the part indicator ``η ≈ 1`` and ``V ≈ τ`` outside (the paper writes
 ``σ(z) = τ η(z)``, which would confine the eigenfunctions to the *complement* of the part when
-``z`` is shared with the indicator; see algorithms.md §6, "Sign pitfall").
+``z`` is shared with the indicator; docs/method-notes.md, "The sign of the localisation
+potential").
 
 Choice of τ
 -----------
@@ -51,29 +52,30 @@ Two solver paths
 In both paths, with ``S``-orthonormal ``ε_j``, ``∂μ_j/∂V_v = S_vv ε_j(v)^2`` (simple eigenvalues),
 and ``dV/dz = -(τ/2)(1 - tanh^2 z)``.
 
-Sharpness and calibration (measured, ``benchmarks/bench_rpart.py``)
--------------------------------------------------------------------
-At a binary indicator ``z = ±1.5`` (the solver's start) ``V = τ(1 − η)`` leaves ``0.05 τ`` inside
-the region, far above the low targets: at the SHREC'16 ground-truth regions μ_1/λ_1 had a median
-of 38, and R was lower at the region grown by 2 rings for 48 of 48 pieces.
-``HamiltonianConfig.sharpness = s`` uses ``V = (τ/2)(1 − tanh(s z))`` (``s = 2``: median
-μ_1/λ_1 2.9, R lowest at the ground truth for 30 of 48; ``s = 3`` prefers a region 2 rings
-smaller). ``HamiltonianConfig.calibrate`` removes the reduced model's Rayleigh–Ritz bias by a
-defect correction at the start of every z-step. Both default to off (the paper's potential):
-neither changed the localisation IoU, because the z-step changes no labels from a binary start.
+Sharpness and calibration
+-------------------------
+At a binary indicator ``z = ±1.5`` (the solver's start) ``V = τ(1 − η)`` still leaves ``0.05 τ``
+inside the region, far above the low targets, so R sees that offset rather than the region.
+``HamiltonianConfig.sharpness = s`` uses ``V = (τ/2)(1 − tanh(s z))`` to push the offset down;
+``HamiltonianConfig.calibrate`` removes the reduced model's Rayleigh–Ritz bias by a defect
+correction at the start of every z-step. Both default to off (the paper's potential): neither
+changed the localisation, because the z-step changes almost no label from a binary start
+(BENCHMARKS.md, "Why R_part is neutral in the z-step"; ``benchmarks/bench_rpart.py``).
+
+Localising a part by R_part alone (the Hamiltonian spectrum alignment baseline) is in
+:mod:`spfc_core.localization`.
 """
 
 from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal
+from typing import ClassVar, Literal
 
 import numpy as np
 import scipy.linalg as la
-import scipy.optimize as so
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 from numpy.typing import NDArray
@@ -81,6 +83,7 @@ from scipy.linalg.blas import dsyrk
 
 from .errors import InputError
 from .mesh import Shape
+from .validation import CheckedConfig, Rule, choice, flag, integer, real
 
 log = logging.getLogger(__name__)
 
@@ -92,7 +95,7 @@ _EXACT_SHIFT = -1e-3
 
 
 @dataclass(frozen=True)
-class HamiltonianConfig:
+class HamiltonianConfig(CheckedConfig):
     """Parameters of the Hamiltonian part regulariser.
 
     Parameters
@@ -113,17 +116,15 @@ class HamiltonianConfig:
     resolve_band : float
         Reduced path only: align only the part eigenvalues ``λ_j ≤ resolve_band · λ_K(Y)``
         (``0`` = all ``k_h``). Rayleigh–Ritz in ``K`` global eigenfunctions cannot resolve a
-        Hamiltonian confined to a small region: measured on SHREC'16 michael (parts of 4 % of
-        the area, K = 200) the reduced μ_j were 35 %–1000 % above the exact ones once
-        ``λ_j > 0.2 λ_K``, against 1–5 % below ``0.6 λ_K`` on parts of 19 %.
+        Hamiltonian confined to a small region: there the reduced μ_j of the higher
+        eigenvalues lie far above the exact ones.
     min_k_h : int
         A part with fewer resolvable eigenvalues is left unregularised (``R ≡ 0``).
     sharpness : float
         ``s`` in the potential ``V = (τ/2)(1 − tanh(s z))``. With ``s = 1`` the potential
         inside a region at the solver's binary start ``z = init_z = 1.5`` is still
-        ``0.05 τ = 0.4 λ_kh``: every μ_j is shifted by that offset (measured at SHREC'16
-        ground-truth regions: μ_1/λ_1 = 2.5–5), so R_part sees the offset, not the region.
-        ``s = 2`` brings it to ``0.0025 τ``.
+        ``0.05 τ = 0.4 λ_kh``: every μ_j is shifted by that offset, so R_part sees the offset,
+        not the region. ``s = 2`` brings it to ``0.0025 τ``.
     calibrate : bool
         Reduced path only: before every z-step (:meth:`PartRegularizerSet.calibrate`) shift
         each part's targets by the reduced model's error at the current indicator,
@@ -144,27 +145,23 @@ class HamiltonianConfig:
     sharpness: float = 1.0
     calibrate: bool = False
 
-    def __post_init__(self) -> None:
-        if self.k_h < 1:
-            raise InputError("HamiltonianConfig.k_h", f"must be >= 1, got {self.k_h}")
-        if not (np.isfinite(self.sharpness) and self.sharpness > 0):
-            raise InputError(
-                "HamiltonianConfig.sharpness", f"must be a finite number > 0, got {self.sharpness}"
-            )
-        if not self.tau_factor > 0:
-            raise InputError("HamiltonianConfig.tau_factor", f"must be > 0, got {self.tau_factor}")
-        if self.tau_reference not in ("part", "full"):
-            raise InputError(
-                "HamiltonianConfig.tau_reference",
-                f"must be 'part' or 'full', got {self.tau_reference!r}",
-            )
-        if self.mode not in ("reduced", "exact"):
-            raise InputError(
-                "HamiltonianConfig.mode", f"must be 'reduced' or 'exact', got {self.mode!r}"
-            )
+    RULES: ClassVar[dict[str, Rule]] = {
+        "k_h": integer(1),
+        "tau_factor": real(0.0, lo_open=True),
+        "tau_reference": choice("part", "full"),
+        "basis_size": integer(1),
+        "mode": choice("reduced", "exact"),
+        "exact_tol": real(0.0, lo_open=True),
+        "resolve_band": real(0.0),
+        "min_k_h": integer(0),
+        "sharpness": real(0.0, lo_open=True),
+        "calibrate": flag(),
+    }
+
+    def check_combination(self) -> None:
         if self.mode == "reduced" and self.basis_size < self.k_h:
-            raise InputError(
-                "HamiltonianConfig.basis_size",
+            raise self.bad(
+                "basis_size",
                 f"must be >= k_h = {self.k_h} in reduced mode, got {self.basis_size}",
             )
 
@@ -553,226 +550,6 @@ class PartRegularizerSet:
         return float(per.sum()), grad, per
 
 
-# --------------------------------------------------------------------------------------------
-# Stand-alone localisation
-# --------------------------------------------------------------------------------------------
-
-
-def farthest_point_sampling(vertices: FloatArray, count: int, seed: int = 0) -> NDArray[np.int64]:
-    """Euclidean farthest-point sampling.
-
-    Parameters
-    ----------
-    vertices : (n, 3) ndarray
-    count : int
-    seed : int
-        First sample index.
-
-    Returns
-    -------
-    (count,) int64 ndarray
-    """
-    n = len(vertices)
-    count = min(int(count), n)
-    idx = np.empty(count, dtype=np.int64)
-    idx[0] = seed
-    d = np.linalg.norm(vertices - vertices[seed], axis=1)
-    for i in range(1, count):
-        idx[i] = int(np.argmax(d))
-        d = np.minimum(d, np.linalg.norm(vertices - vertices[idx[i]], axis=1))
-    return idx
-
-
-def bump_starts(
-    full: Shape,
-    part_area: float,
-    n_centres: int = 10,
-    widths: Sequence[float] = (1.0, 2.0),
-    amplitude: float = 2.0,
-    both_signs: bool = True,
-) -> list[FloatArray]:
-    """Initial ``z`` from Gaussian bumps at FPS centres (Rampini et al. multistart).
-
-    For centre ``c`` and width ``σ = w·sqrt(part_area)``,
-    ``g = 1 - exp(-|x - c|^2 / (2σ^2))`` and ``z = amplitude·(1 - 2g)`` (η ≈ 1 near ``c``);
-    with ``both_signs`` also ``-z`` (the part is the complement of a bump).
-
-    Returns
-    -------
-    list of (n,) ndarray
-    """
-    if not part_area > 0:
-        raise InputError("part_area", f"must be > 0, got {part_area}")
-    centres = farthest_point_sampling(full.vertices, n_centres)
-    out = []
-    for c in centres:
-        d2 = np.sum((full.vertices - full.vertices[c]) ** 2, axis=1)
-        for w in widths:
-            sig2 = (w * w) * part_area
-            g = 1.0 - np.exp(-d2 / (2.0 * sig2))
-            z = amplitude * (1.0 - 2.0 * g)
-            out.append(z)
-            if both_signs:
-                out.append(-z)
-    return out
-
-
-@dataclass
-class LocalizationResult:
-    """Outcome of :func:`localize_by_spectrum`.
-
-    Attributes
-    ----------
-    z : (n,) ndarray
-        Best indicator variable; the region is ``η(z) > 0.5`` i.e. ``z > 0``.
-    energy : float
-    n_evals : int
-    seconds : float
-    start_energies : (s,) ndarray
-        Energy reached from every start after the screening iterations.
-    """
-
-    z: FloatArray
-    energy: float
-    n_evals: int
-    seconds: float
-    start_energies: FloatArray
-
-
-def _lbfgs(fun: Callable, z0: FloatArray, maxiter: int) -> tuple[FloatArray, float]:
-    res = so.minimize(
-        fun,
-        z0,
-        jac=True,
-        method="L-BFGS-B",
-        options={"maxiter": int(maxiter), "maxcor": 20, "gtol": 1e-10, "ftol": 1e-12},
-    )
-    log.debug("L-BFGS: %d iterations, %d evaluations: %s", res.nit, res.nfev, res.message)
-    return res.x, float(res.fun)
-
-
-def _with_priors(
-    fun: Callable, full: Shape, part_area: float, ms_weight: float, area_weight: float
-) -> Callable:
-    if ms_weight == 0 and area_weight == 0:
-        return fun
-    from .segmentation import MumfordShah
-
-    ms = MumfordShah(full)
-    s = full.mass
-    a_full = float(full.area)
-
-    def objective(z: FloatArray) -> tuple[float, FloatArray]:
-        e, g = fun(z)
-        if ms_weight:
-            em, gm = ms.energy_and_grad(z)
-            e += ms_weight * em
-            g = g + ms_weight * gm
-        if area_weight:
-            th = np.tanh(z)
-            res = (part_area - s @ (0.5 * (th + 1.0))) / a_full
-            e += area_weight * res * res
-            g = g - area_weight * 2.0 * res / a_full * s * 0.5 * (1.0 - th * th)
-        return e, g
-
-    return objective
-
-
-def localize_by_spectrum(
-    full: Shape,
-    part: Shape,
-    config: HamiltonianConfig | None = None,
-    z0: FloatArray | None = None,
-    maxiter: int = 200,
-    n_bump_centres: int = 0,
-    screen_iter: int = 20,
-    polish_exact_iter: int = 0,
-    return_info: bool = False,
-    basis: ReducedHamiltonianBasis | None = None,
-    ms_weight: float = 0.0,
-    area_weight: float = 0.0,
-) -> FloatArray | LocalizationResult:
-    """Localise a part on the full shape with ``R_part`` alone (L-BFGS on ``z``).
-
-    Parameters
-    ----------
-    full, part : Shape
-        Same units.
-    config : HamiltonianConfig, optional
-    z0 : (n,) ndarray, optional
-        Start; default ``z = 2`` everywhere (η ≈ 0.98, V ≈ 0).
-    maxiter : int
-        L-BFGS iterations of the final run.
-    n_bump_centres : int
-        If > 0, also start from :func:`bump_starts` (2 widths × 2 signs per centre), run
-        ``screen_iter`` iterations from every start and continue the lowest-energy one.
-    screen_iter : int
-    polish_exact_iter : int
-        If > 0 (reduced mode), finish with that many iterations of the exact path.
-    return_info : bool
-        Return a :class:`LocalizationResult` instead of ``z``.
-    basis : ReducedHamiltonianBasis, optional
-        Shared reduced basis.
-    ms_weight, area_weight : float
-        Optional Mumford–Shah and area terms (:mod:`spfc_core.segmentation`) added to R:
-        R alone is under-determined (k_h equations for n unknowns) and reaches R ≈ 0 with a
-        soft, non-binary potential; these priors make ``{z > 0}`` a compact region.
-
-    Returns
-    -------
-    z : (n,) ndarray, or LocalizationResult
-    """
-    cfg = config or HamiltonianConfig()
-    t0 = time.perf_counter()
-    reg = PartRegularizer(full, part, cfg, basis=basis)
-    n = full.n_vertices
-    objective = _with_priors(reg.energy_and_grad, full, part.area, ms_weight, area_weight)
-    starts = [np.full(n, 2.0) if z0 is None else _check_z(z0, n, "z0").copy()]
-    if n_bump_centres > 0:
-        starts += bump_starts(full, part.area, n_bump_centres)
-    if len(starts) > 1:
-        screened = [_lbfgs(objective, s, screen_iter) for s in starts]
-        energies = np.array([e for _, e in screened])
-        best = int(np.argmin(energies))
-        z, e = _lbfgs(objective, screened[best][0], max(maxiter - screen_iter, 1))
-        log.info(
-            "localize_by_spectrum: best start %d of %d (screen energy %.4g)",
-            best,
-            len(starts),
-            energies[best],
-        )
-    else:
-        z, e = _lbfgs(objective, starts[0], maxiter)
-        energies = np.array([e])
-    n_evals = reg.n_evals
-    if polish_exact_iter > 0 and cfg.mode == "reduced":
-        exact = PartRegularizer(
-            full,
-            None,
-            HamiltonianConfig(
-                k_h=cfg.k_h,
-                tau_factor=cfg.tau_factor,
-                tau_reference=cfg.tau_reference,
-                basis_size=cfg.basis_size,
-                mode="exact",
-                exact_tol=cfg.exact_tol,
-            ),
-            part_eigenvalues=reg.lam,
-        )
-        exact.tau = reg.tau
-        z, e = _lbfgs(
-            _with_priors(exact.energy_and_grad, full, part.area, ms_weight, area_weight),
-            z,
-            polish_exact_iter,
-        )
-        n_evals += exact.n_evals
-    seconds = time.perf_counter() - t0
-    log.info("localize_by_spectrum: R = %.4g after %d evaluations, %.1f s", e, n_evals, seconds)
-    if return_info:
-        return LocalizationResult(z, e, n_evals, seconds, energies)
-    return z
-
-
 def region_spectral_mismatch(full: Shape, region: NDArray, part_evals: NDArray) -> float:
     """R_part of a *binary* region in the limit τ → ∞, computed exactly.
 
@@ -812,3 +589,21 @@ def region_spectral_mismatch(full: Shape, region: NDArray, part_evals: NDArray) 
     except (InputError, RuntimeError, ValueError, sla.ArpackError):
         return float("inf")
     return float(np.sum(((mu - lam) / lam) ** 2))
+
+
+#: Names that moved to :mod:`spfc_core.localization`, still importable from here.
+_MOVED_TO_LOCALIZATION = (
+    "LocalizationResult",
+    "bump_starts",
+    "farthest_point_sampling",
+    "localize_by_spectrum",
+)
+
+
+def __getattr__(name: str) -> object:
+    # Lazy (PEP 562): localization imports this module, so a module-level import would cycle.
+    if name in _MOVED_TO_LOCALIZATION:
+        from . import localization
+
+        return getattr(localization, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

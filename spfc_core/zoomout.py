@@ -1,5 +1,9 @@
 """Partial ZoomOut (part → full) with rectangular spectral growth, plain or regularized.
 
+:class:`ZoomOut` is configured once by a :class:`ZoomOutConfig` and runs the whole schedule
+(``__call__``) or one step at a time (:meth:`ZoomOut.start`, :meth:`ZoomOut.step`,
+:meth:`ZoomOut.result`); :func:`zoomout` is its function form.
+
 Conventions
 -----------
 X is the part (``n_x`` vertices, basis ``Φ_X``), Y the full shape (``n_y``, ``Φ_Y``); both
@@ -10,8 +14,9 @@ bases are mass-orthonormal Neumann eigenvectors (:meth:`spfc_core.Shape.eigenpai
   a function ``f = Φ_Y b`` on the full shape to the coefficients ``a ≈ C b`` of its pull-back
   ``f ∘ T`` on the part. From a point map it is the mass-weighted projection
   ``C = Φ_X[:, :k_p]ᵀ S_X Φ_Y[T, :k_f]``. **This is the transpose of PFM/FSPM's convention**
-  (their ``C`` maps part coefficients to full coefficients, ``k_full x k_part``); prefer
-  starting from the recovered point map (``init_p2p``), as ``algorithms.md`` §7.4 recommends.
+  (their ``C`` maps part coefficients to full coefficients, ``k_full x k_part``); start from
+  the recovered point map (``init_p2p``) rather than a transposed ``C``
+  (docs/method-notes.md, "ZoomOut on a part").
 * Point-map recovery: ``T(i) = argmin_j ||Φ_X[i, :k_p] − (Φ_Y[:, :k_f] Cᵀ)[j]||``, i.e. for every
   part vertex the nearest full-shape row (partial → full is well-posed; full → part is not).
   With ``method="regularized"`` every ``rpmr_every``-th step recovers the map by RPMR instead
@@ -19,37 +24,40 @@ bases are mass-orthonormal Neumann eigenvectors (:meth:`spfc_core.Shape.eigenpai
   with an outlier component for unmatched full vertices; the displacement lives in the part's
   first ``rpmr_k`` eigenvectors).
 
-Rectangular growth (``algorithms.md`` §7.3): ``k_part`` grows by ``step`` from ``k0`` to
-``k_end`` and ``k_full = min(K_full, ceil(k_part · k / r))``, ``r`` being the estimated rank of
-the partial functional map at size ``k`` (``r = #{λ_i(X) < λ_k(Y)}``, see :func:`estimate_rank`).
-Square growth makes partial maps worse (``peer-baselines.md``).
+Rectangular growth: ``k_part`` grows by ``step`` from ``k0`` to ``k_end`` and
+``k_full = min(K_full, ceil(k_part · k / r))``, ``r`` being the estimated rank of the partial
+functional map at size ``k`` (``r = #{λ_i(X) < λ_k(Y)}``, see :func:`estimate_rank`). A part
+only sees the low end of the full spectrum, so square growth makes partial maps worse
+(docs/method-notes.md, "ZoomOut on a part").
 
 Speed: growth steps run on an area-weighted subsample of the part's and the full shape's
 vertices (``n_samples_part``, ``n_samples_full``; ``C`` is then the mass-weighted least-squares
 fit on the samples, as in fast ZoomOut); the last ``n_final_full`` growth steps and
-``n_extra_final`` extra iterations at the final size run at full resolution (measured on
-SHREC'16 david_shape_2: a single full-resolution step at the end left 0.25 ×100 mean error vs
-0.13 for full resolution throughout; 2 final + 2 extra full-resolution iterations reach 0.13).
-Nearest neighbours use the certified float32 BLAS backend (:mod:`spfc_core.knn`). The callback
-always receives the latest full-resolution point map.
+``n_extra_final`` extra iterations at the final size run at full resolution, which keeps the
+accuracy close to that of full resolution throughout (variants ``knn`` and ``knn-fullres`` in
+BENCHMARKS.md, "Refinement: partial ZoomOut vs pyFM"). Nearest neighbours use the certified
+float32 BLAS backend (:mod:`spfc_core.knn`). The callback always receives the latest
+full-resolution point map.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import ClassVar, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .dataterm import estimate_rank  # noqa: F401 (one definition, re-exported)
 from .errors import Cancelled, InputError
-from .knn import nearest_neighbors
+from .knn import BACKENDS, nearest_neighbors
 from .rpmr import RPMRConfig, rpmr_align
+from .validation import CheckedConfig, Rule, choice, flag, integer, nested, optional
 
 log = logging.getLogger(__name__)
 
@@ -58,8 +66,8 @@ _NN_CHUNK_ENTRIES = 1 << 25
 
 
 @dataclass
-class ZoomOutConfig:
-    """Parameters of :func:`zoomout`.
+class ZoomOutConfig(CheckedConfig):
+    """Parameters of :class:`ZoomOut` (and :func:`zoomout`).
 
     Attributes
     ----------
@@ -70,8 +78,8 @@ class ZoomOutConfig:
     step : int
         Growth of ``k_part`` per step.
     method : {"regularized", "knn"}
-        Point-map recovery: nearest neighbours only (default: measured at least as accurate and
-        3x cheaper), or alternating with RPMR.
+        Point-map recovery: nearest neighbours only (default: as accurate and cheaper), or
+        alternating with RPMR.
     rpmr_every : int
         With ``method="regularized"``, steps ``i`` with ``i % rpmr_every == rpmr_every - 1`` use
         RPMR (the paper alternates the two).
@@ -102,9 +110,9 @@ class ZoomOutConfig:
     rpmr_steps : int or None
         With ``method="regularized"``: None = RPMR on every ``rpmr_every``-th step of the whole
         schedule; ``n > 0`` = only among the first ``n`` steps; ``n < 0`` = only among the last
-        ``|n|`` growth steps (before the extra final iterations). Default -1: on SHREC'16 cuts
-        RPMR on every 2nd step was no more accurate than on the last growth step only, at
-        about 3x the CPU (``benchmarks/bench_zoomout.py``).
+        ``|n|`` growth steps (before the extra final iterations). Default -1: RPMR on more
+        steps was no more accurate and costs more (BENCHMARKS.md, "Refinement: partial
+        ZoomOut vs pyFM").
     """
 
     k0: int = 10
@@ -127,6 +135,27 @@ class ZoomOutConfig:
     n_extra_final: int = 2
     sampling: Literal["area", "random"] = "area"
     rpmr_steps: int | None = -1
+
+    RULES: ClassVar[dict[str, Rule]] = {
+        "k0": integer(1),
+        "k_end": optional(integer(1), "the estimated rank"),
+        "step": integer(1),
+        "method": choice("regularized", "knn"),
+        "rpmr_every": integer(1),
+        "rpmr_k": integer(1),
+        "rpmr": nested(RPMRConfig),
+        "auto_w": flag(),
+        "k_full_max": optional(integer(1), "no cap"),
+        "n_samples_part": optional(integer(1), "all vertices"),
+        "n_samples_full": optional(integer(1), "all vertices"),
+        "full_every": integer(0),
+        "backend": choice(*BACKENDS),
+        "seed": integer(0),
+        "n_final_full": integer(1),
+        "n_extra_final": integer(0),
+        "sampling": choice("area", "random"),
+        "rpmr_steps": optional(integer(), "every rpmr_every-th step"),
+    }
 
 
 @dataclass
@@ -262,6 +291,327 @@ def fit_C(
     return np.linalg.solve(G, rhs)
 
 
+@dataclass(frozen=True)
+class _Problem:
+    """Checked inputs of one ZoomOut run (float64 arrays) and what is drawn from them once."""
+
+    evecs_part: NDArray  # (n_x, K_x)
+    mass_part: NDArray  # (n_x,)
+    evecs_full: NDArray  # (n_y, K_y)
+    mass_full: NDArray  # (n_y,)
+    targets: NDArray  # (t,) allowed full vertices
+    evals_part: NDArray  # (>= K_x,) RPMR regulariser weights
+    rpmr: RPMRConfig  # with the outlier weight of this problem
+    rows_part: NDArray | None  # part subsample of the sampled steps (None = all)
+    rows_full: NDArray  # full subsample of the sampled steps (within targets)
+    cancel: Callable[[], bool] | None
+
+
+@dataclass
+class ZoomOutState:
+    """A ZoomOut run between two steps (made by :meth:`ZoomOut.start`).
+
+    Attributes
+    ----------
+    sizes : list of (int, int)
+        ``(k_part, k_full)`` of every planned step: the growth steps, then the extra
+        iterations at the final size.
+    n_grow : int
+        Number of growth steps (the first ``n_grow`` of ``sizes``).
+    step : int
+        Index of the next step.
+    p2p : (n_x,) int64 ndarray
+        Latest full-resolution point map.
+    p2p_step : int
+        Step ``p2p`` was computed at (-1: the start map).
+    history : list of (int, int)
+        ``(k_part, k_full)`` of every step run.
+    done : bool
+        All steps ran, or the extra final iterations reached a fixed point.
+    started : float
+        ``time.perf_counter()`` at the start.
+    """
+
+    sizes: list[tuple[int, int]]
+    n_grow: int
+    step: int
+    p2p: NDArray[np.int64]
+    p2p_step: int
+    history: list[tuple[int, int]]
+    done: bool
+    started: float
+    problem: _Problem = field(repr=False)
+    current: NDArray[np.int64] = field(repr=False)  # map at the current resolution
+    current_rows: NDArray | None = field(default=None, repr=False)  # its part rows (None = all)
+
+
+class ZoomOut:
+    """Partial (regularized) ZoomOut, configured once and run on any number of problems.
+
+    ``ZoomOut(config)(evecs_part, mass_part, evecs_full, mass_full, init_p2p=...)`` runs the
+    whole schedule; :meth:`start`, :meth:`step` and :meth:`result` run it one step at a time
+    (e.g. to show or stop it between steps). :func:`zoomout` is the same as a function.
+
+    Parameters
+    ----------
+    config : ZoomOutConfig, optional
+    """
+
+    def __init__(self, config: ZoomOutConfig | None = None):
+        self.config = config or ZoomOutConfig()
+
+    def __call__(
+        self,
+        evecs_part: NDArray,
+        mass_part: NDArray,
+        evecs_full: NDArray,
+        mass_full: NDArray,
+        init_p2p: NDArray | None = None,
+        init_C: NDArray | None = None,
+        r: float | None = None,
+        k: int = 90,
+        target_mask: NDArray | None = None,
+        callback: Callable[[dict], None] | None = None,
+        cancel: Callable[[], bool] | None = None,
+        evals_part: NDArray | None = None,
+    ) -> ZoomOutResult:
+        """Run every step; the parameters are :func:`zoomout`'s."""
+        state = self.start(
+            evecs_part,
+            mass_part,
+            evecs_full,
+            mass_full,
+            init_p2p=init_p2p,
+            init_C=init_C,
+            r=r,
+            k=k,
+            target_mask=target_mask,
+            cancel=cancel,
+            evals_part=evals_part,
+        )
+        while not state.done:
+            info = self.step(state)
+            if callback is not None:
+                callback(info)
+        return self.result(state)
+
+    def start(
+        self,
+        evecs_part: NDArray,
+        mass_part: NDArray,
+        evecs_full: NDArray,
+        mass_full: NDArray,
+        init_p2p: NDArray | None = None,
+        init_C: NDArray | None = None,
+        r: float | None = None,
+        k: int = 90,
+        target_mask: NDArray | None = None,
+        cancel: Callable[[], bool] | None = None,
+        evals_part: NDArray | None = None,
+    ) -> ZoomOutState:
+        """Check the inputs, plan the schedule, draw the subsamples and build the start map.
+
+        Parameters are :func:`zoomout`'s (without ``config`` and ``callback``).
+
+        Returns
+        -------
+        ZoomOutState
+        """
+        cfg = self.config
+        cfg.check()
+        started = time.perf_counter()
+        ex, mx, ey, my, p2p, C, mask = _check(
+            evecs_part, mass_part, evecs_full, mass_full, init_p2p, init_C, target_mask
+        )
+        n_x, n_y = ex.shape[0], ey.shape[0]
+        targets = np.flatnonzero(mask) if mask is not None else np.arange(n_y)
+        if r is None:
+            r = k * float(mx.sum()) / float(my[targets].sum() if mask is not None else my.sum())
+            log.info("zoomout: r not given; Weyl estimate r = %.1f", r)
+        r = float(np.clip(r, 1.0, k))
+        k_end = int(round(r)) if cfg.k_end is None else int(cfg.k_end)
+        k_end = max(min(k_end, ex.shape[1]), cfg.k0)
+        if cfg.k0 > ex.shape[1]:
+            raise InputError(
+                "evecs_part",
+                f"k0 = {cfg.k0} needs at least that many part eigenvectors, got {ex.shape[1]}",
+            )
+        sizes = schedule(cfg.k0, k_end, cfg.step, r, k, ey.shape[1], cfg.k_full_max)
+        n_grow = len(sizes)
+        sizes = sizes + [sizes[-1]] * cfg.n_extra_final
+        if evals_part is None:
+            lam = np.arange(ex.shape[1], dtype=np.float64)
+        else:
+            lam = np.asarray(evals_part, dtype=np.float64).ravel()
+            if lam.shape[0] < ex.shape[1]:
+                raise InputError("evals_part", f"need ({ex.shape[1]},), got {lam.shape}")
+        rp_cfg = cfg.rpmr
+        if cfg.method == "regularized" and cfg.auto_w:
+            unmatched = 1.0 - float(mx.sum()) / float(my[targets].sum())
+            w = float(np.clip(max(rp_cfg.w, unmatched), 0.0, 0.95))
+            rp_cfg = dataclasses.replace(rp_cfg, w=w)
+        rng = np.random.default_rng(cfg.seed)
+        rows_part = (
+            self._sample(rng, np.arange(n_x), mx, cfg.n_samples_part)
+            if cfg.n_samples_part is not None and n_x > cfg.n_samples_part
+            else None
+        )
+        rows_full = (
+            self._sample(rng, targets, my, cfg.n_samples_full)
+            if cfg.n_samples_full is not None and len(targets) > cfg.n_samples_full
+            else targets
+        )
+        problem = _Problem(ex, mx, ey, my, targets, lam, rp_cfg, rows_part, rows_full, cancel)
+        # The start map, at full resolution.
+        if p2p is None:
+            kp0, kf0 = C.shape
+            p2p = self._recover(problem, C, kp0, kf0, None, targets, False)
+        elif mask is not None and not mask[p2p].all():
+            outside = ~mask[p2p]
+            kp, kf = sizes[0]
+            C0 = fit_C(ex[:, :kp], mx, ey[:, :kf], p2p)
+            p2p = p2p.copy()
+            p2p[outside] = self._recover(
+                problem, C0, kp, kf, np.flatnonzero(outside), targets, False
+            )
+        return ZoomOutState(
+            sizes=sizes,
+            n_grow=n_grow,
+            step=0,
+            p2p=p2p.copy(),
+            p2p_step=-1,
+            history=[],
+            done=False,
+            started=started,
+            problem=problem,
+            current=p2p,
+        )
+
+    def step(self, state: ZoomOutState) -> dict:
+        """Run the next step of ``state`` (in place).
+
+        Returns
+        -------
+        dict
+            What :func:`zoomout`'s callback receives: ``step``, ``n_steps``, ``k_part``,
+            ``k_full``, ``p2p`` (a copy of the latest full-resolution map), ``p2p_step``,
+            ``method`` (``"knn"`` or ``"rpmr"``), ``elapsed``.
+
+        Raises
+        ------
+        Cancelled
+            When the run's cancel flag is set.
+        """
+        if state.done:
+            raise RuntimeError("ZoomOut.step: the run is finished")
+        pb = state.problem
+        i = state.step
+        kp, kf = state.sizes[i]
+        if pb.cancel is not None and pb.cancel():
+            raise Cancelled("zoomout cancelled")
+        ex, ey = pb.evecs_part, pb.evecs_full
+        C = fit_C(ex[:, :kp], pb.mass_part, ey[:, :kf], state.current, state.current_rows)
+        use_rpmr = self.uses_rpmr(i, state.n_grow)
+        if self.full_resolution(i, state.n_grow, pb.rows_part is None):
+            new = self._recover(pb, C, kp, kf, None, pb.targets, use_rpmr)
+            # extra final iterations stop at the fixed point (same map ⇒ same C)
+            converged = (
+                i >= state.n_grow
+                and state.current_rows is None
+                and np.array_equal(new, state.current)
+            )
+            state.current, state.current_rows = new, None
+            state.p2p, state.p2p_step = new, i
+        else:
+            state.current = self._recover(pb, C, kp, kf, pb.rows_part, pb.rows_full, use_rpmr)
+            state.current_rows = pb.rows_part
+            converged = False
+        state.history.append((kp, kf))
+        state.step = i + 1
+        state.done = converged or state.step == len(state.sizes)
+        return {
+            "step": i,
+            "n_steps": len(state.sizes),
+            "k_part": kp,
+            "k_full": kf,
+            "p2p": state.p2p.astype(np.int64, copy=True),
+            "p2p_step": state.p2p_step,
+            "method": "rpmr" if use_rpmr else "knn",
+            "elapsed": time.perf_counter() - state.started,
+        }
+
+    def result(self, state: ZoomOutState) -> ZoomOutResult:
+        """The result of a run: its latest full-resolution map and that map's ``C``."""
+        pb = state.problem
+        kp, kf = state.sizes[-1]
+        C = fit_C(pb.evecs_part[:, :kp], pb.mass_part, pb.evecs_full[:, :kf], state.p2p)
+        return ZoomOutResult(
+            state.p2p.astype(np.int64),
+            C,
+            list(state.history),
+            time.perf_counter() - state.started,
+        )
+
+    def uses_rpmr(self, i: int, n_grow: int) -> bool:
+        """Whether step ``i`` recovers the map by RPMR (``method``, ``rpmr_every``,
+        ``rpmr_steps``); extra final iterations never do."""
+        cfg = self.config
+        if cfg.method != "regularized" or i >= n_grow:
+            return False
+        if cfg.rpmr_steps is not None:
+            if cfg.rpmr_steps >= 0 and i >= cfg.rpmr_steps:
+                return False
+            if cfg.rpmr_steps < 0 and i < n_grow + cfg.rpmr_steps:
+                return False
+        return i % cfg.rpmr_every == cfg.rpmr_every - 1 or cfg.rpmr_every == 1
+
+    def full_resolution(self, i: int, n_grow: int, unsampled: bool) -> bool:
+        """Whether step ``i`` runs on all vertices (the last ``n_final_full`` growth steps,
+        the extra final ones, every ``full_every``-th, or every step without subsampling)."""
+        cfg = self.config
+        return (
+            i >= n_grow - cfg.n_final_full
+            or unsampled
+            or (cfg.full_every > 0 and (i + 1) % cfg.full_every == 0)
+        )
+
+    def _sample(
+        self, rng: np.random.Generator, pool: NDArray, mass: NDArray, n: int
+    ) -> NDArray[np.int64]:
+        """``n`` sorted vertices of ``pool`` without replacement (by area or uniformly)."""
+        p = mass[pool] / mass[pool].sum() if self.config.sampling == "area" else None
+        return np.sort(rng.choice(pool, n, replace=False, p=p))
+
+    def _recover(
+        self,
+        pb: _Problem,
+        C: NDArray,
+        kp: int,
+        kf: int,
+        rows: NDArray | None,
+        candidates: NDArray,
+        use_rpmr: bool,
+    ) -> NDArray[np.int64]:
+        """Point map of part ``rows`` (None = all) onto full ``candidates`` given ``C``."""
+        q = pb.evecs_part[:, :kp] if rows is None else pb.evecs_part[rows, :kp]
+        db = pb.evecs_full[candidates, :kf] @ C.T
+        if use_rpmr:
+            kr = min(self.config.rpmr_k, kp)
+            basis = pb.evecs_part[:, :kr] if rows is None else pb.evecs_part[rows, :kr]
+            idx, _ = rpmr_align(q, db, basis, pb.evals_part[:kr], pb.rpmr, cancel=pb.cancel)
+        else:
+            # Query chunks keep the cancel latency of a full-resolution step short.
+            chunk = max(256, _NN_CHUNK_ENTRIES // max(1, len(db)))
+            idx = np.empty(len(q), dtype=np.int64)
+            for s0 in range(0, len(q), chunk):
+                if pb.cancel is not None and pb.cancel():
+                    raise Cancelled("zoomout cancelled")
+                idx[s0 : s0 + chunk] = nearest_neighbors(
+                    q[s0 : s0 + chunk], db, k=1, backend=self.config.backend
+                )
+        return candidates[idx]
+
+
 def zoomout(
     evecs_part: NDArray,
     mass_part: NDArray,
@@ -278,6 +628,8 @@ def zoomout(
     evals_part: NDArray | None = None,
 ) -> ZoomOutResult:
     """Refine a part → full correspondence by partial (regularized) ZoomOut.
+
+    The function form of :class:`ZoomOut`: ``ZoomOut(config)(...)``.
 
     Parameters
     ----------
@@ -313,152 +665,17 @@ def zoomout(
     -------
     ZoomOutResult
     """
-    cfg = config or ZoomOutConfig()
-    t0 = time.perf_counter()
-    ex, mx, ey, my, p2p, C, mask = _check(
-        evecs_part, mass_part, evecs_full, mass_full, init_p2p, init_C, target_mask
+    return ZoomOut(config)(
+        evecs_part,
+        mass_part,
+        evecs_full,
+        mass_full,
+        init_p2p=init_p2p,
+        init_C=init_C,
+        r=r,
+        k=k,
+        target_mask=target_mask,
+        callback=callback,
+        cancel=cancel,
+        evals_part=evals_part,
     )
-    n_x, n_y = ex.shape[0], ey.shape[0]
-    targets = np.flatnonzero(mask) if mask is not None else np.arange(n_y)
-    if cfg.method not in ("regularized", "knn"):
-        raise InputError(
-            "ZoomOutConfig.method", f"expected 'regularized' or 'knn', got {cfg.method!r}"
-        )
-    if cfg.step < 1 or cfg.k0 < 1:
-        raise InputError("ZoomOutConfig", f"need k0 >= 1 and step >= 1, got {cfg.k0}, {cfg.step}")
-    if r is None:
-        r = k * float(mx.sum()) / float(my[targets].sum() if mask is not None else my.sum())
-        log.info("zoomout: r not given; Weyl estimate r = %.1f", r)
-    r = float(np.clip(r, 1.0, k))
-    k_end = int(round(r)) if cfg.k_end is None else int(cfg.k_end)
-    k_end = max(min(k_end, ex.shape[1]), cfg.k0)
-    if cfg.k0 > ex.shape[1]:
-        raise InputError(
-            "evecs_part",
-            f"k0 = {cfg.k0} needs at least that many part eigenvectors, got {ex.shape[1]}",
-        )
-    sizes = schedule(cfg.k0, k_end, cfg.step, r, k, ey.shape[1], cfg.k_full_max)
-    n_grow = len(sizes)
-    sizes = sizes + [sizes[-1]] * max(0, int(cfg.n_extra_final))
-    if evals_part is None:
-        lam = np.arange(ex.shape[1], dtype=np.float64)
-    else:
-        lam = np.asarray(evals_part, dtype=np.float64).ravel()
-        if lam.shape[0] < ex.shape[1]:
-            raise InputError("evals_part", f"need ({ex.shape[1]},), got {lam.shape}")
-    rp_cfg = cfg.rpmr
-    if cfg.method == "regularized" and cfg.auto_w:
-        unmatched = 1.0 - float(mx.sum()) / float(my[targets].sum())
-        w = float(np.clip(max(rp_cfg.w, unmatched), 0.0, 0.95))
-        rp_cfg = RPMRConfig(**{**rp_cfg.__dict__, "w": w})
-
-    if cfg.sampling not in ("area", "random"):
-        raise InputError(
-            "ZoomOutConfig.sampling", f"expected 'area' or 'random', got {cfg.sampling!r}"
-        )
-    rng = np.random.default_rng(cfg.seed)
-
-    def sample(pool: NDArray, mass: NDArray, n: int) -> NDArray:
-        p = None
-        if cfg.sampling == "area":
-            p = mass[pool] / mass[pool].sum()
-        return np.sort(rng.choice(pool, n, replace=False, p=p))
-
-    xs = (
-        sample(np.arange(n_x), mx, cfg.n_samples_part)
-        if cfg.n_samples_part is not None and n_x > cfg.n_samples_part
-        else None
-    )
-    ys = (
-        sample(targets, my, cfg.n_samples_full)
-        if cfg.n_samples_full is not None and len(targets) > cfg.n_samples_full
-        else targets
-    )
-    n_final_full = max(1, int(cfg.n_final_full))
-
-    def rpmr_at(i: int) -> bool:
-        if cfg.method != "regularized" or cfg.rpmr_every < 1 or i >= n_grow:
-            return False
-        if cfg.rpmr_steps is not None:
-            if cfg.rpmr_steps >= 0 and i >= cfg.rpmr_steps:
-                return False
-            if cfg.rpmr_steps < 0 and i < n_grow + cfg.rpmr_steps:
-                return False
-        return i % cfg.rpmr_every == cfg.rpmr_every - 1 or cfg.rpmr_every == 1
-
-    def recover(
-        Ck: NDArray, kp: int, kf: int, rows: NDArray | None, cand: NDArray, use_rpmr: bool
-    ) -> NDArray:
-        q = ex[:, :kp] if rows is None else ex[rows, :kp]
-        db = ey[cand, :kf] @ Ck.T
-        if use_rpmr:
-            kr = min(cfg.rpmr_k, kp)
-            basis = ex[:, :kr] if rows is None else ex[rows, :kr]
-            idx, _ = rpmr_align(q, db, basis, lam[:kr], rp_cfg, cancel=cancel)
-        else:
-            # Query chunks keep the cancel latency of a full-resolution step short.
-            chunk = max(256, _NN_CHUNK_ENTRIES // max(1, len(db)))
-            idx = np.empty(len(q), dtype=np.int64)
-            for s0 in range(0, len(q), chunk):
-                if cancel is not None and cancel():
-                    raise Cancelled("zoomout cancelled")
-                idx[s0 : s0 + chunk] = nearest_neighbors(
-                    q[s0 : s0 + chunk], db, k=1, backend=cfg.backend
-                )
-        return cand[idx]
-
-    # Initial point map (full resolution).
-    if p2p is None:
-        kp0, kf0 = C.shape
-        p2p = recover(C, kp0, kf0, None, targets, False)
-    elif mask is not None and not mask[p2p].all():
-        bad = ~mask[p2p]
-        kp, kf = sizes[0]
-        C0 = fit_C(ex[:, :kp], mx, ey[:, :kf], p2p)
-        p2p = p2p.copy()
-        p2p[bad] = recover(C0, kp, kf, np.flatnonzero(bad), targets, False)
-    full_p2p = p2p.copy()
-    full_step = -1
-    cur = p2p  # map at the current resolution (all vertices or xs rows)
-    cur_rows: NDArray | None = None
-    history: list[tuple[int, int]] = []
-    n_steps = len(sizes)
-    for i, (kp, kf) in enumerate(sizes):
-        if cancel is not None and cancel():
-            raise Cancelled("zoomout cancelled")
-        C = fit_C(ex[:, :kp], mx, ey[:, :kf], cur, cur_rows)
-        use_rpmr = rpmr_at(i)
-        full_res = (
-            i >= n_grow - n_final_full
-            or xs is None
-            or (cfg.full_every > 0 and (i + 1) % cfg.full_every == 0)
-        )
-        if full_res:
-            new = recover(C, kp, kf, None, targets, use_rpmr)
-            # extra final iterations stop at the fixed point (same map ⇒ same C)
-            converged = i >= n_grow and cur_rows is None and np.array_equal(new, cur)
-            cur, cur_rows = new, None
-            full_p2p, full_step = cur, i
-        else:
-            cur = recover(C, kp, kf, xs, ys, use_rpmr)
-            cur_rows = xs
-            converged = False
-        history.append((kp, kf))
-        if callback is not None:
-            callback(
-                {
-                    "step": i,
-                    "n_steps": n_steps,
-                    "k_part": kp,
-                    "k_full": kf,
-                    "p2p": full_p2p.astype(np.int64, copy=True),
-                    "p2p_step": full_step,
-                    "method": "rpmr" if use_rpmr else "knn",
-                    "elapsed": time.perf_counter() - t0,
-                }
-            )
-        if converged:
-            break
-    kp, kf = sizes[-1]
-    C = fit_C(ex[:, :kp], mx, ey[:, :kf], full_p2p)
-    return ZoomOutResult(full_p2p.astype(np.int64), C, history, time.perf_counter() - t0)
