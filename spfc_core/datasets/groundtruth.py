@@ -313,7 +313,7 @@ def read_mesh_file_faces(path: str | Path) -> IntArray:
     -------
     (f, 3) int64 ndarray
     """
-    from .. import mesh as _mesh
+    from .. import meshio as _mesh
 
     p = Path(path)
     ext, _ = mesh_format(p)
