@@ -256,12 +256,19 @@ class RefineConfig:
         ``grow_rings`` rings.
     grow_rings : int
     icp_iters : int
+    orientation : bool
+        After the ZoomOut-type refinement, score the map and its compositions with the
+        localised region's extrinsic near-symmetries (descriptor residual + orientation of the
+        mapped triangles), refine the best challenger and keep the lower energy
+        (:mod:`spfc_core.orientation`): it undoes mirrored and turned maps of near-symmetric
+        parts.
     """
 
     method: Literal["regzoomout", "zoomout", "icp", "none"] = "regzoomout"
     non_colliding: bool = True
     grow_rings: int = 3
     icp_iters: int = 20
+    orientation: bool = True
     zoomout: ZoomOutConfig = field(default_factory=ZoomOutConfig)
 
 

@@ -11,6 +11,7 @@ from numpy.typing import NDArray
 from .config import RefineConfig
 from .errors import InputError
 from .knn import nearest_neighbors
+from .orientation import orient_part
 from .progress import Reporter
 from .solver import SolverState
 from .zoomout import zoomout
@@ -130,4 +131,6 @@ def refine(
             evals_part=state.evals_parts[i],
         )
         maps[i] = res.p2p
+        if cfg.orientation:
+            maps[i] = orient_part(state, i, res.p2p, zcfg, mask, cancel=reporter.cancelled)
     return maps

@@ -110,6 +110,9 @@ class SolverState:
         Vote densities of the initial proposals.
     proposal_choice : list of (knn, heat_t)
         The proposal setting every part kept (``SolverConfig.proposal_select``; empty when off).
+    descriptors : ((n, d) ndarray, list of (n_i, d) ndarray) or None
+        The descriptors G of the full shape and F_i of the parts (orientation and confidence
+        checks after the solver read them).
     energy_history : list of dict
     timings : dict
     """
@@ -133,6 +136,7 @@ class SolverState:
     z_starts: list[NDArray] = field(default_factory=list)
     proposal_scores: NDArray | None = None
     proposal_choice: list[tuple[int, float]] = field(default_factory=list)
+    descriptors: tuple[NDArray, list[NDArray]] | None = None
 
 
 def eta_of(z: NDArray) -> NDArray:
@@ -532,6 +536,7 @@ def solve(
     )
     reporter.emit("setup", message="descriptors")
     G, F = compute_descriptors(full_n, parts_n, cfg.descriptors, evals_full, evecs_full, eig_parts)
+    state.descriptors = (G, F)
     A = [part_coefficients(state.evecs_parts[i], p.mass, F[i]) for i, p in enumerate(parts_n)]
     reporter.emit("setup", message="part regulariser")
     regularizers = PartRegularizerSet(full_n, parts_n, cfg.hamiltonian) if cfg.gamma1 > 0 else None
