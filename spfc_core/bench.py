@@ -607,6 +607,9 @@ def run_problem(prob: Problem, config_dict: dict[str, Any]) -> dict[str, Any]:
     }
     if "symmetric_mean_geodesic_error" in al:
         row["symmetric_mean_geodesic_error"] = al["symmetric_mean_geodesic_error"]
+    for prow, pres in zip(row["parts"], result.parts, strict=True):
+        prow["confidence"] = float(pres.confidence)
+        prow["confidence_signals"] = dict(pres.confidence_signals)
     return row
 
 

@@ -161,6 +161,18 @@ def _print_evaluation(evaluation: dict, timings: dict) -> None:
     )
 
 
+def _print_confidence(result) -> None:
+    """One line per part: confidence, and the weakest signal of a flagged part."""
+    from .confidence import FLAG_THRESHOLD, weakest_signal
+
+    for part in result.parts:
+        line = f"  {part.name}: confidence {_fmt(part.confidence, '.2f')}"
+        if part.flagged:
+            weak = weakest_signal(part.confidence_signals)
+            line += f"  LOW (< {FLAG_THRESHOLD:g}; weakest signal: {weak})"
+        print(line)
+
+
 def _cmd_match(args: argparse.Namespace) -> int:
     import shlex
 
@@ -208,6 +220,7 @@ def _cmd_match(args: argparse.Namespace) -> int:
         )
         if evaluation is not None:
             _print_evaluation(evaluation, {"match": t2 - t1, "total": time.perf_counter() - t0})
+        _print_confidence(result)
     return EXIT_OK
 
 
@@ -229,6 +242,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     evaluation = evaluate_result(problem.full, problem.parts, result, problem.gts)
     t3 = time.perf_counter()
     _print_evaluation(evaluation, {"load": t1 - t0, "match": t2 - t1, "evaluate": t3 - t2})
+    _print_confidence(result)
     if args.output:
         files = export_result(
             args.output,

@@ -749,6 +749,9 @@ def export_result(
                 "vertices": p.n_vertices,
                 "map": f"{s}.map",
                 "rank": int(pr.r),
+                "confidence": _jsonable(float(pr.confidence)),
+                "flagged": bool(pr.flagged),
+                "confidence_signals": {k: float(v) for k, v in pr.confidence_signals.items()},
             }
             for p, s, pr in zip(parts, stems, result.parts, strict=True)
         ],

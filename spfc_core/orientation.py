@@ -76,12 +76,12 @@ class OrientationConfig:
 
     lowpass_k: int = 30
     orientation_weight: float = 0.1
-    n_refined: int = 1
+    n_refined: int = 2
     margin: float = 0.0
     polish: bool = True
     polish_k0: int = 16
-    polish_step: int = 2
-    polish_extra: int = 3
+    polish_step: int = 4
+    polish_extra: int = 2
     good_level: float = 0.5
 
 

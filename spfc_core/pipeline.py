@@ -44,6 +44,14 @@ class PartResult:
         Basis transformation on the Stiefel manifold.
     r : int
         Estimated rank (Eq. 35).
+    confidence : float
+        How far the part's result can be trusted, in [0, 1], without ground truth
+        (:mod:`spfc_core.confidence`); below :data:`spfc_core.confidence.FLAG_THRESHOLD` the
+        part is flagged. nan when not computed.
+    confidence_signals : dict of str to float
+        The score in [0, 1] of every signal behind it (``descriptor``, ``spectral``,
+        ``coverage``, ``orientation``, ``neighbours``, ``continuity``); the lowest says why
+        a part is flagged.
     """
 
     name: str
@@ -53,6 +61,15 @@ class PartResult:
     C: NDArray[np.float64]
     Q: NDArray[np.float64]
     r: int
+    confidence: float = float("nan")
+    confidence_signals: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def flagged(self) -> bool:
+        """True when the confidence is below the documented threshold."""
+        from .confidence import FLAG_THRESHOLD
+
+        return bool(self.confidence < FLAG_THRESHOLD)
 
 
 @dataclass
@@ -144,6 +161,7 @@ def match(
     -------
     MatchResult
     """
+    from .confidence import part_confidences
     from .refine import refine
     from .solver import solve
 
@@ -155,7 +173,9 @@ def match(
         state = solve(full, parts, config.solver, reporter)
         t1 = time.perf_counter()
         p2p = refine(state, config.refine, reporter)
-    t2 = time.perf_counter()
+        t2 = time.perf_counter()
+        confidences = part_confidences(state, p2p)
+    t3 = time.perf_counter()
     results = [
         PartResult(
             name=part.name,
@@ -165,11 +185,13 @@ def match(
             C=state.C[i],
             Q=state.Q[i],
             r=int(state.r[i]),
+            confidence=confidences[i][0],
+            confidence_signals=confidences[i][1],
         )
         for i, part in enumerate(parts)
     ]
     timings = dict(state.timings)
-    timings.update(solver=t1 - t0, refine=t2 - t1, total=t2 - t0)
+    timings.update(solver=t1 - t0, refine=t2 - t1, confidence=t3 - t2, total=t3 - t0)
     result = MatchResult(
         parts=results,
         eta_null=state.etas[0].astype(np.float32),

@@ -1,0 +1,80 @@
+"""Per-part confidence (spfc_core.confidence): lower on a deliberately broken match."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import spfc_core.solver as solver_module
+from spfc_core.confidence import FLAG_THRESHOLD, combine, part_confidences, weakest_signal
+from spfc_core.pipeline import fast_test_config, match
+from tests.test_orientation import mirror_symmetric_shape
+
+
+def asymmetric_problem():
+    full = mirror_symmetric_shape()
+    v = full.vertices
+    part, _ = full.submesh((v[:, 0] > 0.0) & (v[:, 1] > -0.1), name="corner")
+    return full, part
+
+
+def config():
+    cfg = fast_test_config()
+    cfg.solver.descriptors.kind = "shot"
+    return cfg
+
+
+@pytest.fixture(scope="module")
+def results():
+    full, part = asymmetric_problem()
+    good = match(full, [part], config())
+    original = solver_module.compute_descriptors
+
+    def shuffled(*args, **kwargs):
+        g, f = original(*args, **kwargs)
+        rng = np.random.default_rng(0)
+        return g, [fi[rng.permutation(len(fi))] for fi in f]
+
+    solver_module.compute_descriptors = shuffled
+    try:
+        broken = match(full, [part], config())
+    finally:
+        solver_module.compute_descriptors = original
+    return good, broken
+
+
+def test_confidence_lower_on_shuffled_descriptors(results):
+    good, broken = results
+    c_good, c_bad = good.parts[0].confidence, broken.parts[0].confidence
+    assert 0.0 <= c_bad < c_good <= 1.0
+    assert c_good >= FLAG_THRESHOLD > c_bad
+    assert broken.parts[0].flagged and not good.parts[0].flagged
+
+
+def test_signals_are_scores_in_unit_interval(results):
+    good, broken = results
+    for res in (good, broken):
+        sig = res.parts[0].confidence_signals
+        assert {"descriptor", "coverage", "orientation", "neighbours", "continuity"} <= set(sig)
+        assert all(0.0 <= v <= 1.0 for v in sig.values())
+    assert weakest_signal(broken.parts[0].confidence_signals) is not None
+
+
+def test_combine_is_a_weighted_geometric_mean():
+    assert combine({"descriptor": 1.0, "spectral": 1.0}) == pytest.approx(1.0)
+    low = combine({"descriptor": 0.1, "spectral": 1.0, "coverage": 1.0})
+    assert 0.1 < low < 1.0
+    assert np.isnan(combine({}))
+    assert weakest_signal({"a": 0.9, "b": 0.2}) == "b"
+
+
+def test_part_confidences_without_descriptors(results):
+    """A state without descriptors (e.g. built by hand) still gets a confidence."""
+    full, part = asymmetric_problem()
+    from tests.test_orientation import solver_state
+
+    gt = np.flatnonzero((full.vertices[:, 0] > 0.0) & (full.vertices[:, 1] > -0.1))
+    state = solver_state(full, part, gt, gt.copy())
+    state.descriptors = None
+    ((conf, sig),) = part_confidences(state, [gt])
+    assert "descriptor" not in sig and 0.0 <= conf <= 1.0
