@@ -7,8 +7,9 @@ import pytest
 
 import spfc_core.solver as solver_module
 from spfc_core.confidence import FLAG_THRESHOLD, combine, part_confidences, weakest_signal
-from spfc_core.pipeline import fast_test_config, match
-from tests.test_orientation import mirror_symmetric_shape
+from spfc_core.config import MatchConfig
+from spfc_core.pipeline import match
+from tests.test_orientation import map_error, mirror_symmetric_shape
 
 
 def asymmetric_problem():
@@ -18,9 +19,12 @@ def asymmetric_problem():
     return full, part
 
 
-def config():
-    cfg = fast_test_config()
-    cfg.solver.descriptors.kind = "shot"
+def config() -> MatchConfig:
+    """The default pipeline (SHOT), smaller bases and no R_part to keep the test short;
+    the fast test config's WKS map is itself wrong on this shape (and rightly not trusted)."""
+    cfg = MatchConfig()
+    cfg.solver.k = 40
+    cfg.solver.gamma1 = 0.0
     return cfg
 
 
@@ -45,6 +49,11 @@ def results():
 
 def test_confidence_lower_on_shuffled_descriptors(results):
     good, broken = results
+    full, part = asymmetric_problem()
+    v = full.vertices
+    gt = np.flatnonzero((v[:, 0] > 0.0) & (v[:, 1] > -0.1))
+    assert map_error(full, good.parts[0].p2p, gt) < 0.03  # the correct match is correct
+    assert map_error(full, broken.parts[0].p2p, gt) > 0.1
     c_good, c_bad = good.parts[0].confidence, broken.parts[0].confidence
     assert 0.0 <= c_bad < c_good <= 1.0
     assert c_good >= FLAG_THRESHOLD > c_bad
