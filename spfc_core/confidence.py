@@ -77,8 +77,8 @@ class ConfidenceScales:
         Smallest score (keeps the geometric mean finite and lets the other signals count).
     """
 
-    descriptor_good: float = 0.6
-    descriptor_bad: float = 0.95
+    descriptor_good: float = 0.7
+    descriptor_bad: float = 1.0
     spectral_scale: float = 1.0
     coverage_good: float = 0.8
     coverage_bad: float = 0.3
