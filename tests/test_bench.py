@@ -143,6 +143,7 @@ def test_bench_pairs_summary_is_correct(pairs_csv, tmp_path, counting_match):
             errs.append(ev.errors(pres.p2p, gt))
             iou = indicator_iou(full, pres.eta, gt_region(full, gt))
             assert row["parts"][i - 1]["iou"] == pytest.approx(iou)
+            assert row["parts"][i - 1]["confidence"] == pytest.approx(pres.confidence)
             ious.append(iou)
         s = summarize_errors(np.concatenate(errs))
         assert row["mean_geodesic_error"] == pytest.approx(s["mean_geodesic_error"])

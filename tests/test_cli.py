@@ -96,6 +96,10 @@ def test_match_demo_writes_every_file_and_they_parse(demo_run):
     assert {"numpy", "scipy", "spfc", "python", "platform"} <= set(report["versions"])
     assert {"load", "match", "evaluate", "solver", "total"} <= set(report["timings"])
     assert report["command"].startswith("spfc match ")
+    for row in report["parts"]:
+        assert 0.0 <= row["confidence"] <= 1.0
+        assert isinstance(row["flagged"], bool)
+        assert all(0.0 <= v <= 1.0 for v in row["confidence_signals"].values())
 
 
 def test_match_demo_report_agrees_with_map_files(demo_run, shared_evaluators):
@@ -125,6 +129,8 @@ def test_demo_command_prints_summary(shared_evaluators, tmp_path, capsys):
     for name in ("part_1", "part_2", "part_3"):
         assert f"{name}: mean geodesic error" in text
     assert "IoU" in text and "match" in text
+    for name in ("part_1", "part_2", "part_3"):
+        assert f"{name}: confidence " in text
 
 
 @pytest.fixture
