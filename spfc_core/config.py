@@ -238,12 +238,19 @@ class RefineConfig(CheckedConfig):
         ``grow_rings`` rings.
     grow_rings : int
     icp_iters : int
+    orientation : bool
+        After the ZoomOut-type refinement, score the map and its compositions with the
+        localised region's extrinsic near-symmetries (descriptor residual + orientation of the
+        mapped triangles), refine the best challenger and keep the lower energy
+        (:mod:`spfc_core.orientation`): it undoes mirrored and turned maps of near-symmetric
+        parts.
     """
 
     method: Literal["regzoomout", "zoomout", "icp", "none"] = "regzoomout"
     non_colliding: bool = True
     grow_rings: int = 3
     icp_iters: int = 20
+    orientation: bool = True
     zoomout: ZoomOutConfig = field(default_factory=ZoomOutConfig)
 
     RULES: ClassVar[dict[str, Rule]] = {
@@ -251,6 +258,7 @@ class RefineConfig(CheckedConfig):
         "non_colliding": flag(),
         "grow_rings": integer(0),
         "icp_iters": integer(1),
+        "orientation": flag(),
         "zoomout": nested(ZoomOutConfig),
     }
 
