@@ -6,6 +6,8 @@ for the variants
 
 * ``full``        the default :class:`~spfc_core.config.SolverConfig`;
 * ``no-rpart``    γ1 = 0 (no Hamiltonian part regulariser, hence no spectral proposal choice);
+* ``no-geodesic`` no geodesically consistent placement (``proposal_geodesic = False``: the
+  descriptor votes and their spectral choice alone, the previous default);
 * ``no-select``   R_part in the z-step, one proposal setting (``proposal_select = False``);
 * ``independent`` joint = False (no partition of unity, independent region proposals);
 * ``wks``         WKS descriptors instead of SHOT;
@@ -25,7 +27,11 @@ Usage::
 
     SPFC_DATA=/path/to/data python benchmarks/bench_localization.py OUT.json \
         [--variants full,no-rpart,independent] [--classes dog,cat] [--per-class 2] \
-        [--subset cuts|holes]
+        [--subset cuts|holes] [--dev | --problems cuts_cat_shape_3,cuts_dog_shape_5]
+
+``--dev`` runs the development split (shape_1, shape_2 and every odd-numbered shape of every
+class; never the even shapes from 4 up, which are the test split); ``--problems`` runs the named
+partials. Both cut every partial into m = 3 pieces with seed 0, as the default list.
 
 The JSON holds every problem's per-part IoUs and timings. The data are research-only: write
 OUT.json outside the repository.
@@ -47,7 +53,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from spfc_core.bench import resolve_root_or_exit  # noqa: E402
 from spfc_core.config import SolverConfig  # noqa: E402
-from spfc_core.datasets import shrec16_multipart  # noqa: E402
+from spfc_core.datasets import Shrec16Partial, make_multipart, shrec16_multipart  # noqa: E402
 from spfc_core.evaluate import indicator_iou  # noqa: E402
 from spfc_core.solver import eta_of, solve  # noqa: E402
 
@@ -62,6 +68,8 @@ def variant_config(name: str) -> SolverConfig:
         return dataclasses.replace(cfg, gamma1=1.0)
     if name == "no-rpart":
         return dataclasses.replace(cfg, gamma1=0.0)
+    if name == "no-geodesic":  # the descriptor votes and their spectral choice alone
+        return dataclasses.replace(cfg, proposal_geodesic=False)
     if name == "no-select":
         return dataclasses.replace(cfg, proposal_select=False)
     if name == "independent":  # FSPM per part with its own localisation
@@ -88,6 +96,28 @@ def variant_config(name: str) -> SolverConfig:
     raise SystemExit(f"unknown variant {name!r}")
 
 
+def is_dev_partial(name: str) -> bool:
+    """Development split: shape_1, shape_2 and every odd-numbered shape of every class."""
+    number = int(name.rsplit("_", 1)[1])
+    return number in (1, 2) or number % 2 == 1
+
+
+def named_problems(root, names: list[str], m: int = 3, seed: int = 0) -> list:
+    """Multi-part problems of the named partials, built as :func:`shrec16_multipart` does."""
+    ds = Shrec16Partial(root)
+    probs = []
+    for name in names:
+        part, full, gt, _ = ds.load(name)
+        prob = make_multipart(part, full, gt, m=m, seed=seed, name=f"{name}_m{m}_s{seed}")
+        prob.metadata.update(dataset="shrec16_partial", partial=name, cls=ds.class_of(name))
+        probs.append(prob)
+    return probs
+
+
+def dev_names(root, subset: str, classes: list[str]) -> list[str]:
+    return [n for n in Shrec16Partial(root).partials(subset, classes) if is_dev_partial(n)]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("out", help="JSON output path (outside the repository)")
@@ -96,19 +126,31 @@ def main() -> None:
     ap.add_argument("--per-class", type=int, default=2)
     ap.add_argument("--subset", default="cuts", choices=["cuts", "holes"])
     ap.add_argument("--data", default=None, help="data folder (default: $SPFC_DATA)")
+    ap.add_argument(
+        "--dev", action="store_true", help="the development split (--subset, --classes)"
+    )
+    ap.add_argument("--problems", default=None, help="comma-separated partial names")
     args = ap.parse_args()
     warnings.filterwarnings("ignore")
     root = resolve_root_or_exit("shrec16-multipart", args.data)
-    probs = list(
-        shrec16_multipart(
-            root,
-            args.subset,
-            classes=args.classes.split(","),
-            per_class=args.per_class,
-            m=3,
-            seed=0,
+    if args.problems:
+        names = args.problems.split(",")
+        if args.dev and not all(is_dev_partial(n) for n in names):
+            raise SystemExit("--dev: a named problem is in the test split")
+        probs = named_problems(root, names)
+    elif args.dev:
+        probs = named_problems(root, dev_names(root, args.subset, args.classes.split(",")))
+    else:
+        probs = list(
+            shrec16_multipart(
+                root,
+                args.subset,
+                classes=args.classes.split(","),
+                per_class=args.per_class,
+                m=3,
+                seed=0,
+            )
         )
-    )
     report: dict = {"problems": [p.name for p in probs], "variants": {}}
     for vname in args.variants.split(","):
         cfg = variant_config(vname)

@@ -110,6 +110,23 @@ class SolverConfig:
         (michael shape_2 8.4 → 18.3, cat shape_1 2.1 → 4.0). A piece covering half the shape
         gives candidate regions that differ little, and the spectrum then picks the smoother
         one, from which the later steps do worse (BENCHMARKS.md).
+    proposal_geodesic : bool
+        Place every part as a whole before the descriptor votes
+        (:mod:`spfc_core.localisation`): anchor matches that agree on geodesic distances,
+        then a dense map from the geodesic proximity to the kept anchors; its image density
+        replaces the part's vote density. Parts without a placement keep the votes (and the
+        spectral choice).
+    proposal_geodesic_min_parts : int
+        The placement runs only for problems with at least this many parts (default 2: the
+        pairwise path is unchanged).
+    proposal_geodesic_anchors : int
+        Anchors per part.
+    proposal_geodesic_candidates : int
+        Candidate full-shape places per anchor.
+    proposal_geodesic_tolerance : float
+        Relative tolerance of the geodesic agreement of two anchor matches.
+    proposal_geodesic_min_score : float
+        Placements scoring below this (consistency in [0, 1]) are not used.
     init_z : float
         |z| of the binary initial indicators (η = 0.95 / 0.05 for 1.5).
     q_maxiter_warm : int
@@ -155,6 +172,12 @@ class SolverConfig:
     proposal_select_heat_t: tuple[float, ...] = (0.01, 0.03, 0.1)
     proposal_select_k: int = 8
     proposal_select_min_parts: int = 2
+    proposal_geodesic: bool = True
+    proposal_geodesic_min_parts: int = 2
+    proposal_geodesic_anchors: int = 16
+    proposal_geodesic_candidates: int = 5
+    proposal_geodesic_tolerance: float = 0.15
+    proposal_geodesic_min_score: float = 0.3
     init_z: float = 1.5
     q_maxiter_warm: int = 30
     final_q_step: bool = True
@@ -183,6 +206,9 @@ class SolverConfig:
             ("proposal_knn", 1),
             ("proposal_select_k", 1),
             ("proposal_select_min_parts", 1),
+            ("proposal_geodesic_min_parts", 1),
+            ("proposal_geodesic_anchors", 3),
+            ("proposal_geodesic_candidates", 1),
             ("q_maxiter_warm", 0),
             ("reloc_rings", 0),
             ("reloc_zoomout_step", 1),
@@ -197,16 +223,21 @@ class SolverConfig:
         for name in ("gamma1", "tol", "reloc_z"):
             if not _is_real(getattr(self, name)) or getattr(self, name) < 0:
                 raise bad(name, "a finite number >= 0")
-        for name in ("proposal_heat_t", "init_z", "reloc_heat_t"):
+        for name in ("proposal_heat_t", "init_z", "reloc_heat_t", "proposal_geodesic_tolerance"):
             if not _is_real(getattr(self, name)) or getattr(self, name) <= 0:
                 raise bad(name, "a finite number > 0")
         if not _is_real(self.reloc_blend) or not 0 <= self.reloc_blend <= 1:
             raise bad("reloc_blend", "a number in [0, 1]")
         if self.init not in ("proposal", "transport", "ones"):
             raise bad("init", "'proposal', 'transport' or 'ones'")
-        if not isinstance(self.proposal_select, bool | np.bool_):
-            raise bad("proposal_select", "true or false")
-        self.proposal_select = bool(self.proposal_select)
+        if not _is_real(self.proposal_geodesic_min_score) or not (
+            0 <= self.proposal_geodesic_min_score <= 1
+        ):
+            raise bad("proposal_geodesic_min_score", "a number in [0, 1]")
+        for name in ("proposal_select", "proposal_geodesic"):
+            if not isinstance(getattr(self, name), bool | np.bool_):
+                raise bad(name, "true or false")
+            setattr(self, name, bool(getattr(self, name)))
         knns = self.proposal_select_knn
         if (
             not isinstance(knns, list | tuple)

@@ -110,6 +110,9 @@ class SolverState:
         Vote densities of the initial proposals.
     proposal_choice : list of (knn, heat_t)
         The proposal setting every part kept (``SolverConfig.proposal_select``; empty when off).
+    proposal_placements : list of Placement or None
+        Every part's geodesically consistent placement (``SolverConfig.proposal_geodesic``;
+        empty when off, ``None`` for a part that could not be placed).
     energy_history : list of dict
     timings : dict
     """
@@ -133,6 +136,7 @@ class SolverState:
     z_starts: list[NDArray] = field(default_factory=list)
     proposal_scores: NDArray | None = None
     proposal_choice: list[tuple[int, float]] = field(default_factory=list)
+    proposal_placements: list = field(default_factory=list)
 
 
 def eta_of(z: NDArray) -> NDArray:
@@ -264,8 +268,15 @@ def proposal_Z(
 ) -> NDArray:
     """Initial Z from descriptor-vote region proposals (:mod:`spfc_core.proposals`);
     ``check`` is called between steps of the multi-start (raises to cancel)."""
-    from .proposals import propose_regions, select_regions
+    from .proposals import propose_regions, regions_from_scores, select_regions
 
+    placed = _geodesic_placements(state, G, F, cfg, check)
+    if placed is not None and all(p is not None for p in placed):
+        scores = np.array(placed)
+        state.proposal_scores = scores
+        areas = np.array([p.area for p in state.parts])
+        masks = regions_from_scores(scores, areas, state.full.mass, joint=cfg.joint)
+        return _masks_to_Z(masks, cfg.init_z)
     if cfg.proposal_select and cfg.gamma1 > 0 and len(state.parts) >= cfg.proposal_select_min_parts:
         spectra = [_dirichlet_spectrum(p, cfg.proposal_select_k) for p in state.parts]
         masks, scores, choice = select_regions(
@@ -296,8 +307,50 @@ def proposal_Z(
             heat_t=cfg.proposal_heat_t,
             joint=cfg.joint,
         )
+    if placed is not None:  # some parts placed: their densities replace the votes
+        scores = np.array([v if p is None else p for p, v in zip(placed, scores, strict=True)])
+        areas = np.array([p.area for p in state.parts])
+        masks = regions_from_scores(scores, areas, state.full.mass, joint=cfg.joint)
     state.proposal_scores = scores
     return _masks_to_Z(masks, cfg.init_z)
+
+
+def _geodesic_placements(
+    state: SolverState,
+    G: NDArray,
+    F: list[NDArray],
+    cfg: SolverConfig,
+    check: Callable[[], None] | None,
+) -> list[NDArray | None] | None:
+    """Map-image density of every part's geodesically consistent placement
+    (:mod:`spfc_core.localisation`), ``None`` for a part without a placement scoring at least
+    ``proposal_geodesic_min_score``; ``None`` altogether when the placement is off."""
+    if not cfg.proposal_geodesic or len(state.parts) < cfg.proposal_geodesic_min_parts:
+        return None
+    from .localisation import placement_densities
+
+    hyps = placement_densities(
+        state.full,
+        state.parts,
+        G,
+        F,
+        state.evals_full,
+        state.evecs_full,
+        heat_t=cfg.proposal_heat_t,
+        check=check,
+        n_anchors=cfg.proposal_geodesic_anchors,
+        n_candidates=cfg.proposal_geodesic_candidates,
+        knn=cfg.proposal_knn,
+        margin=cfg.descriptors.shot_radius * float(np.sqrt(state.full.area)),
+        rel_tol=cfg.proposal_geodesic_tolerance,
+    )
+    state.proposal_placements = [h[0][0] if h else None for h in hyps]
+    out: list[NDArray | None] = []
+    for h in hyps:
+        ok = bool(h) and h[0][0].score >= cfg.proposal_geodesic_min_score
+        out.append(h[0][1] if ok else None)
+    log.debug("geodesic placement scores: %s", [h[0][0].score if h else None for h in hyps])
+    return out
 
 
 def relocalised_Z(state: SolverState, cfg: SolverConfig, cancel=None) -> NDArray:
