@@ -8,6 +8,8 @@ for the variants
 * ``no-rpart``    γ1 = 0 (no Hamiltonian part regulariser, hence no spectral proposal choice);
 * ``no-geodesic`` no geodesically consistent placement (``proposal_geodesic = False``: the
   descriptor votes and their spectral choice alone, the previous default);
+* ``geo-blend-NN`` re-localisations mix NN % of the proposal densities (the placements'
+  map-image densities) into the map-image density (``reloc_blend_placed = NN / 100``);
 * ``no-select``   R_part in the z-step, one proposal setting (``proposal_select = False``);
 * ``independent`` joint = False (no partition of unity, independent region proposals);
 * ``wks``         WKS descriptors instead of SHOT;
@@ -70,6 +72,8 @@ def variant_config(name: str) -> SolverConfig:
         return dataclasses.replace(cfg, gamma1=0.0)
     if name == "no-geodesic":  # the descriptor votes and their spectral choice alone
         return dataclasses.replace(cfg, proposal_geodesic=False)
+    if name.startswith("geo-blend"):  # re-localisations mix in the placement densities
+        return dataclasses.replace(cfg, reloc_blend_placed=float(name.split("-")[-1]) / 100)
     if name == "no-select":
         return dataclasses.replace(cfg, proposal_select=False)
     if name == "independent":  # FSPM per part with its own localisation

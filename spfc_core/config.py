@@ -143,6 +143,9 @@ class SolverConfig:
         The map's targets are restricted to the current region grown by this many rings.
     reloc_blend : float
         Weight of the descriptor-vote density mixed into the map-image density (0 = map only).
+    reloc_blend_placed : float
+        The same weight for the parts with a geodesic placement (``proposal_geodesic``): their
+        placement density, mixed into every re-localisation, keeps the loop near the placement.
     reloc_zoomout : bool
         Upsample each map by a light partial ZoomOut (10 → r_i, subsampled) before taking its
         image for the re-localisation.
@@ -185,6 +188,7 @@ class SolverConfig:
     reloc_heat_t: float = 0.01
     reloc_rings: int = 3
     reloc_blend: float = 0.0
+    reloc_blend_placed: float = 0.0
     reloc_zoomout: bool = True
     reloc_zoomout_step: int = 2
     reloc_z: float = 0.0
@@ -226,8 +230,9 @@ class SolverConfig:
         for name in ("proposal_heat_t", "init_z", "reloc_heat_t", "proposal_geodesic_tolerance"):
             if not _is_real(getattr(self, name)) or getattr(self, name) <= 0:
                 raise bad(name, "a finite number > 0")
-        if not _is_real(self.reloc_blend) or not 0 <= self.reloc_blend <= 1:
-            raise bad("reloc_blend", "a number in [0, 1]")
+        for name in ("reloc_blend", "reloc_blend_placed"):
+            if not _is_real(getattr(self, name)) or not 0 <= getattr(self, name) <= 1:
+                raise bad(name, "a number in [0, 1]")
         if self.init not in ("proposal", "transport", "ones"):
             raise bad("init", "'proposal', 'transport' or 'ones'")
         if not _is_real(self.proposal_geodesic_min_score) or not (

@@ -112,7 +112,7 @@ class SolverState:
         The proposal setting every part kept (``SolverConfig.proposal_select``; empty when off).
     proposal_placements : list of Placement or None
         Every part's geodesically consistent placement (``SolverConfig.proposal_geodesic``;
-        empty when off, ``None`` for a part that could not be placed).
+        empty when off, ``None`` for a part without a usable placement).
     energy_history : list of dict
     timings : dict
     """
@@ -344,11 +344,12 @@ def _geodesic_placements(
         margin=cfg.descriptors.shot_radius * float(np.sqrt(state.full.area)),
         rel_tol=cfg.proposal_geodesic_tolerance,
     )
-    state.proposal_placements = [h[0][0] if h else None for h in hyps]
     out: list[NDArray | None] = []
+    state.proposal_placements = []
     for h in hyps:
         ok = bool(h) and h[0][0].score >= cfg.proposal_geodesic_min_score
         out.append(h[0][1] if ok else None)
+        state.proposal_placements.append(h[0][0] if ok else None)
     log.debug("geodesic placement scores: %s", [h[0][0].score if h else None for h in hyps])
     return out
 
@@ -375,8 +376,15 @@ def relocalised_Z(state: SolverState, cfg: SolverConfig, cancel=None) -> NDArray
             map_density(full, part, p2p, state.evals_full, state.evecs_full, cfg.reloc_heat_t)
         )
     scores = np.array(scores)
-    if cfg.reloc_blend > 0 and state.proposal_scores is not None:
-        scores = (1.0 - cfg.reloc_blend) * scores + cfg.reloc_blend * state.proposal_scores
+    if state.proposal_scores is not None:
+        # placed parts keep part of their placement density; the others mix in their votes
+        placed = [
+            i < len(state.proposal_placements) and state.proposal_placements[i] is not None
+            for i in range(len(state.parts))
+        ]
+        w = np.where(placed, cfg.reloc_blend_placed, cfg.reloc_blend)[:, None]
+        if np.any(w > 0):
+            scores = (1.0 - w) * scores + w * state.proposal_scores
     masks = regions_from_scores(
         scores, np.array([p.area for p in state.parts]), full.mass, joint=cfg.joint
     )

@@ -151,8 +151,20 @@ def test_cancel_between_placements(blob, monkeypatch) -> None:
         ("proposal_geodesic_tolerance", 0.0),
         ("proposal_geodesic_min_score", 1.5),
         ("proposal_geodesic_min_parts", 0),
+        ("reloc_blend_placed", 1.5),
     ],
 )
 def test_config_rejects_bad_placement_values(field, value) -> None:
     with pytest.raises(InputError, match=field):
         SolverConfig(**{field: value})
+
+
+def test_relocalisation_keeps_the_placement_density(blob) -> None:
+    """With ``reloc_blend_placed = 1`` the re-localisation of placed parts is the placement
+    itself; with 0 it comes from the point maps alone."""
+    cfg = dataclasses.replace(_cheap_config(), reloc_blend_placed=1.0)
+    state = solve(blob.full, blob.parts, cfg)
+    start = state.z_starts[0][1:] > 0.5
+    np.testing.assert_array_equal(start, eta_of(state.Z_init[1:]) > 0.5)
+    plain = solve(blob.full, blob.parts, dataclasses.replace(cfg, reloc_blend_placed=0.0))
+    assert np.any((plain.z_starts[0][1:] > 0.5) != start)
