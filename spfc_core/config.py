@@ -114,8 +114,11 @@ class SolverConfig:
         Place every part as a whole before the descriptor votes
         (:mod:`spfc_core.localisation`): anchor matches that agree on geodesic distances,
         then a dense map from the geodesic proximity to the kept anchors; its image density
-        replaces the part's vote density. Parts without a placement keep the votes (and the
-        spectral choice).
+        replaces the part's vote density. Parts without a placement keep the votes. With the
+        spectral choice (``proposal_select``) a part keeps its placement only where the
+        placement's region matches the part's Dirichlet spectrum at least as well as its vote
+        region. Development split (SHREC'16 cuts, m = 3): initial IoU of e.g. cat shape_5
+        0.46 → 0.85, dog shape_3 0.43 → 0.80 (BENCHMARKS.md, "Localisation").
     proposal_geodesic_min_parts : int
         The placement runs only for problems with at least this many parts (default 2: the
         pairwise path is unchanged).
@@ -146,6 +149,9 @@ class SolverConfig:
     reloc_blend_placed : float
         The same weight for the parts with a geodesic placement (``proposal_geodesic``): their
         placement density, mixed into every re-localisation, keeps the loop near the placement.
+        Chosen on the development split (cuts cat shape_5, shape_7, dog shape_3, m = 3): 0.5
+        against 0 raised the final IoU 0.756 → 0.825, 0.799 → 0.841, 0.723 → 0.789, where the
+        re-localisation from the point maps had lost IoU the placement had.
     reloc_zoomout : bool
         Upsample each map by a light partial ZoomOut (10 → r_i, subsampled) before taking its
         image for the re-localisation.
@@ -188,7 +194,7 @@ class SolverConfig:
     reloc_heat_t: float = 0.01
     reloc_rings: int = 3
     reloc_blend: float = 0.0
-    reloc_blend_placed: float = 0.0
+    reloc_blend_placed: float = 0.5
     reloc_zoomout: bool = True
     reloc_zoomout_step: int = 2
     reloc_z: float = 0.0

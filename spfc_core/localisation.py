@@ -389,7 +389,52 @@ def placement_densities(
     return out
 
 
+def spectrally_preferred(
+    full: Shape,
+    place_masks: NDArray,
+    vote_masks: NDArray,
+    spectra: list[NDArray | None],
+    placed: list | None = None,
+    check: Callable[[], None] | None = None,
+) -> list[bool]:
+    """Which parts keep their placement: those whose placement region's exact Dirichlet
+    spectrum matches the part's at least as well as the vote region's
+    (:func:`~spfc_core.hamiltonian.region_spectral_mismatch`, R_part of the binary region).
+
+    Parameters
+    ----------
+    place_masks, vote_masks : (m, n) bool ndarray
+    spectra : list of (k,) ndarray or None
+        The parts' Dirichlet eigenvalues; a part without one keeps its placement.
+    placed : list, optional
+        ``None`` entries (parts without a placement) are not compared (kept = False).
+    check : callable, optional
+        Called before every comparison (raise to cancel).
+
+    Returns
+    -------
+    list of bool
+    """
+    from .hamiltonian import region_spectral_mismatch
+
+    keep = []
+    for i, lam in enumerate(spectra):
+        if placed is not None and placed[i] is None:
+            keep.append(False)
+            continue
+        if lam is None:
+            keep.append(True)
+            continue
+        if check is not None:
+            check()
+        r_place = region_spectral_mismatch(full, place_masks[i], lam)
+        r_votes = region_spectral_mismatch(full, vote_masks[i], lam)
+        keep.append(bool(r_place <= r_votes))
+    return keep
+
+
 __all__ = [
+    "spectrally_preferred",
     "Placement",
     "edge_graph",
     "graph_geodesics",

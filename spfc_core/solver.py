@@ -266,18 +266,26 @@ def proposal_Z(
     cfg: SolverConfig,
     check: Callable[[], None] | None = None,
 ) -> NDArray:
-    """Initial Z from descriptor-vote region proposals (:mod:`spfc_core.proposals`);
-    ``check`` is called between steps of the multi-start (raises to cancel)."""
+    """Initial Z from region proposals: geodesically consistent placements
+    (:mod:`spfc_core.localisation`, ``proposal_geodesic``) and descriptor votes
+    (:mod:`spfc_core.proposals`). With the spectral choice on, a placed part keeps its
+    placement only where the placement's region matches the part's Dirichlet spectrum at least
+    as well as its vote region (R_part of the binary region). ``check`` is called between
+    steps (raises to cancel)."""
     from .proposals import propose_regions, regions_from_scores, select_regions
 
     placed = _geodesic_placements(state, G, F, cfg, check)
-    if placed is not None and all(p is not None for p in placed):
+    select = (
+        cfg.proposal_select and cfg.gamma1 > 0 and len(state.parts) >= cfg.proposal_select_min_parts
+    )
+    areas = np.array([p.area for p in state.parts])
+    if placed is not None and all(p is not None for p in placed) and not select:
         scores = np.array(placed)
         state.proposal_scores = scores
-        areas = np.array([p.area for p in state.parts])
         masks = regions_from_scores(scores, areas, state.full.mass, joint=cfg.joint)
         return _masks_to_Z(masks, cfg.init_z)
-    if cfg.proposal_select and cfg.gamma1 > 0 and len(state.parts) >= cfg.proposal_select_min_parts:
+    spectra: list[NDArray | None] = []
+    if select:
         spectra = [_dirichlet_spectrum(p, cfg.proposal_select_k) for p in state.parts]
         masks, scores, choice = select_regions(
             state.full,
@@ -307,10 +315,20 @@ def proposal_Z(
             heat_t=cfg.proposal_heat_t,
             joint=cfg.joint,
         )
-    if placed is not None:  # some parts placed: their densities replace the votes
+    if placed is not None:  # placed parts: their densities replace the votes
+        vote_masks, vote_scores = masks, scores
         scores = np.array([v if p is None else p for p, v in zip(placed, scores, strict=True)])
-        areas = np.array([p.area for p in state.parts])
         masks = regions_from_scores(scores, areas, state.full.mass, joint=cfg.joint)
+        if select:  # R_part of the binary regions chooses between placement and votes
+            from .localisation import spectrally_preferred
+
+            keep = spectrally_preferred(state.full, masks, vote_masks, spectra, placed, check)
+            dropped = [i for i, k in enumerate(keep) if placed[i] is not None and not k]
+            for i in dropped:
+                scores[i] = vote_scores[i]
+                state.proposal_placements[i] = None
+            if dropped:
+                masks = regions_from_scores(scores, areas, state.full.mass, joint=cfg.joint)
     state.proposal_scores = scores
     return _masks_to_Z(masks, cfg.init_z)
 

@@ -122,7 +122,7 @@ def test_solver_uses_the_placements_for_the_initial_regions(blob) -> None:
 def test_generated_problem_localisation_with_placements(blob) -> None:
     state = solve(blob.full, blob.parts, _cheap_config())
     assert state.proposal_placements
-    # measured: 0.937 (0.935 without placements); shuffled full-shape descriptors 0.423
+    # measured: 0.937 (0.935 without placements); shuffled full-shape descriptors 0.382
     assert _mean_iou(blob, state) > 0.88
 
 
@@ -168,3 +168,15 @@ def test_relocalisation_keeps_the_placement_density(blob) -> None:
     np.testing.assert_array_equal(start, eta_of(state.Z_init[1:]) > 0.5)
     plain = solve(blob.full, blob.parts, dataclasses.replace(cfg, reloc_blend_placed=0.0))
     assert np.any((plain.z_starts[0][1:] > 0.5) != start)
+
+
+def test_the_spectrum_keeps_the_placement_only_where_it_matches_better(blob) -> None:
+    from spfc_core.solver import _dirichlet_spectrum
+
+    regs = np.array(blob.part_regions())
+    spectra = [_dirichlet_spectrum(p, 8) for p in blob.parts]
+    wrong = regs[[1, 2, 0]]  # every part's region given to the next part
+    assert loc.spectrally_preferred(blob.full, regs, wrong, spectra) == [True, True, True]
+    assert loc.spectrally_preferred(blob.full, wrong, regs, spectra) == [False, False, False]
+    keep = loc.spectrally_preferred(blob.full, wrong, regs, [None] * 3, placed=[1, None, 1])
+    assert keep == [True, False, True]  # no spectrum: kept; no placement: not compared

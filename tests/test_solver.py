@@ -119,7 +119,7 @@ def generated():
 
 def test_generated_problem_broken_solver_fails(generated, shuffled_descriptors) -> None:
     state = solve(generated.full, generated.parts, _cheap_config())
-    assert _mean_iou(generated, state) < 0.5  # measured: 0.423 (0.249 without placements)
+    assert _mean_iou(generated, state) < 0.5  # measured: 0.382 (0.249 without placements)
 
 
 def test_callback_and_shapes(generated) -> None:
