@@ -115,10 +115,11 @@ class SolverConfig:
         (:mod:`spfc_core.localisation`): anchor matches that agree on geodesic distances,
         then a dense map from the geodesic proximity to the kept anchors; its image density
         replaces the part's vote density. Parts without a placement keep the votes. With the
-        spectral choice (``proposal_select``) a part keeps its placement only where the
-        placement's region matches the part's Dirichlet spectrum at least as well as its vote
-        region. Development split (SHREC'16 cuts, m = 3): initial IoU of e.g. cat shape_5
-        0.46 → 0.85, dog shape_3 0.43 → 0.80 (BENCHMARKS.md, "Localisation").
+        spectral choice (``proposal_select``) a part falls back to its votes where the vote
+        region matches the part's Dirichlet spectrum ``proposal_geodesic_spectral_margin``
+        times better than the placement's region. Development split (SHREC'16 cuts, m = 3):
+        initial IoU of e.g. cat shape_5 0.46 → 0.85, dog shape_3 0.43 → 0.80 (BENCHMARKS.md,
+        "Localisation").
     proposal_geodesic_min_parts : int
         The placement runs only for problems with at least this many parts (default 2: the
         pairwise path is unchanged).
@@ -130,6 +131,11 @@ class SolverConfig:
         Relative tolerance of the geodesic agreement of two anchor matches.
     proposal_geodesic_min_score : float
         Placements scoring below this (consistency in [0, 1]) are not used.
+    proposal_geodesic_spectral_margin : float
+        Chosen on the development split (cuts, 8 problems, 24 parts): with 1 (the better
+        spectrum wins) 7 good placements were replaced by worse vote regions, since the
+        spectrum prefers the smoother region (mismatch ratios votes / placement 0.52–0.98);
+        the right replacements (michael) had ratios 0.18, 0.27 and 0.47.
     init_z : float
         |z| of the binary initial indicators (η = 0.95 / 0.05 for 1.5).
     q_maxiter_warm : int
@@ -187,6 +193,7 @@ class SolverConfig:
     proposal_geodesic_candidates: int = 5
     proposal_geodesic_tolerance: float = 0.15
     proposal_geodesic_min_score: float = 0.3
+    proposal_geodesic_spectral_margin: float = 3.0
     init_z: float = 1.5
     q_maxiter_warm: int = 30
     final_q_step: bool = True
@@ -233,7 +240,13 @@ class SolverConfig:
         for name in ("gamma1", "tol", "reloc_z"):
             if not _is_real(getattr(self, name)) or getattr(self, name) < 0:
                 raise bad(name, "a finite number >= 0")
-        for name in ("proposal_heat_t", "init_z", "reloc_heat_t", "proposal_geodesic_tolerance"):
+        for name in (
+            "proposal_heat_t",
+            "init_z",
+            "reloc_heat_t",
+            "proposal_geodesic_tolerance",
+            "proposal_geodesic_spectral_margin",
+        ):
             if not _is_real(getattr(self, name)) or getattr(self, name) <= 0:
                 raise bad(name, "a finite number > 0")
         for name in ("reloc_blend", "reloc_blend_placed"):

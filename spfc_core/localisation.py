@@ -396,9 +396,10 @@ def spectrally_preferred(
     spectra: list[NDArray | None],
     placed: list | None = None,
     check: Callable[[], None] | None = None,
+    margin: float = 1.0,
 ) -> list[bool]:
-    """Which parts keep their placement: those whose placement region's exact Dirichlet
-    spectrum matches the part's at least as well as the vote region's
+    """Which parts keep their placement: all but those whose vote region matches the part's
+    exact Dirichlet spectrum ``margin`` times better than the placement region
     (:func:`~spfc_core.hamiltonian.region_spectral_mismatch`, R_part of the binary region).
 
     Parameters
@@ -410,6 +411,8 @@ def spectrally_preferred(
         ``None`` entries (parts without a placement) are not compared (kept = False).
     check : callable, optional
         Called before every comparison (raise to cancel).
+    margin : float
+        How much better (ratio of mismatches) the votes must match to replace a placement.
 
     Returns
     -------
@@ -429,7 +432,7 @@ def spectrally_preferred(
             check()
         r_place = region_spectral_mismatch(full, place_masks[i], lam)
         r_votes = region_spectral_mismatch(full, vote_masks[i], lam)
-        keep.append(bool(r_place <= r_votes))
+        keep.append(bool(r_place <= margin * r_votes))
     return keep
 
 

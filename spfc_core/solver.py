@@ -268,10 +268,10 @@ def proposal_Z(
 ) -> NDArray:
     """Initial Z from region proposals: geodesically consistent placements
     (:mod:`spfc_core.localisation`, ``proposal_geodesic``) and descriptor votes
-    (:mod:`spfc_core.proposals`). With the spectral choice on, a placed part keeps its
-    placement only where the placement's region matches the part's Dirichlet spectrum at least
-    as well as its vote region (R_part of the binary region). ``check`` is called between
-    steps (raises to cancel)."""
+    (:mod:`spfc_core.proposals`). With the spectral choice on, a placed part falls back to
+    its votes where the vote region matches the part's Dirichlet spectrum
+    ``proposal_geodesic_spectral_margin`` times better (R_part of the binary region).
+    ``check`` is called between steps (raises to cancel)."""
     from .proposals import propose_regions, regions_from_scores, select_regions
 
     placed = _geodesic_placements(state, G, F, cfg, check)
@@ -322,7 +322,15 @@ def proposal_Z(
         if select:  # R_part of the binary regions chooses between placement and votes
             from .localisation import spectrally_preferred
 
-            keep = spectrally_preferred(state.full, masks, vote_masks, spectra, placed, check)
+            keep = spectrally_preferred(
+                state.full,
+                masks,
+                vote_masks,
+                spectra,
+                placed,
+                check,
+                margin=cfg.proposal_geodesic_spectral_margin,
+            )
             dropped = [i for i, k in enumerate(keep) if placed[i] is not None and not k]
             for i in dropped:
                 scores[i] = vote_scores[i]

@@ -152,6 +152,7 @@ def test_cancel_between_placements(blob, monkeypatch) -> None:
         ("proposal_geodesic_min_score", 1.5),
         ("proposal_geodesic_min_parts", 0),
         ("reloc_blend_placed", 1.5),
+        ("proposal_geodesic_spectral_margin", 0.0),
     ],
 )
 def test_config_rejects_bad_placement_values(field, value) -> None:
@@ -178,5 +179,7 @@ def test_the_spectrum_keeps_the_placement_only_where_it_matches_better(blob) -> 
     wrong = regs[[1, 2, 0]]  # every part's region given to the next part
     assert loc.spectrally_preferred(blob.full, regs, wrong, spectra) == [True, True, True]
     assert loc.spectrally_preferred(blob.full, wrong, regs, spectra) == [False, False, False]
+    # a margin larger than every ratio keeps all placements
+    assert loc.spectrally_preferred(blob.full, wrong, regs, spectra, margin=1e9) == [True] * 3
     keep = loc.spectrally_preferred(blob.full, wrong, regs, [None] * 3, placed=[1, None, 1])
     assert keep == [True, False, True]  # no spectrum: kept; no placement: not compared
