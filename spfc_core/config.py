@@ -114,12 +114,9 @@ class SolverConfig:
         Place every part as a whole before the descriptor votes
         (:mod:`spfc_core.localisation`): anchor matches that agree on geodesic distances,
         then a dense map from the geodesic proximity to the kept anchors; its image density
-        replaces the part's vote density. Parts without a placement keep the votes. With the
-        spectral choice (``proposal_select``) a part falls back to its votes where the vote
-        region matches the part's Dirichlet spectrum ``proposal_geodesic_spectral_margin``
-        times better than the placement's region. Development split (SHREC'16 cuts, m = 3):
-        initial IoU of e.g. cat shape_5 0.46 → 0.85, dog shape_3 0.43 → 0.80 (BENCHMARKS.md,
-        "Localisation").
+        replaces the part's vote density. Parts without a placement keep the votes.
+        Development split (SHREC'16 cuts, m = 3, 20 problems): initial IoU 0.724 → 0.841
+        (better on 18, worse on 2: michael shape_1 and shape_3, pieces of 391–771 vertices).
     proposal_geodesic_min_parts : int
         The placement runs only for problems with at least this many parts (default 2: the
         pairwise path is unchanged).
@@ -131,6 +128,13 @@ class SolverConfig:
         Relative tolerance of the geodesic agreement of two anchor matches.
     proposal_geodesic_min_score : float
         Placements scoring below this (consistency in [0, 1]) are not used.
+    proposal_geodesic_fallback : bool
+        With the spectral choice (``proposal_select``), a placed part falls back to its votes
+        where the vote region matches the part's Dirichlet spectrum
+        ``proposal_geodesic_spectral_margin`` times better than the placement's region. Off by
+        default: neutral on the development split (initial IoU 0.841 with and without, 20
+        cuts problems; michael shape_1 / shape_3 +0.03 / +0.02, horse shape_3 −0.04), and it
+        costs the 9-setting multi-start.
     proposal_geodesic_spectral_margin : float
         Chosen on the development split (cuts, 8 problems, 24 parts): with 1 (the better
         spectrum wins) 7 good placements were replaced by worse vote regions, since the
@@ -193,6 +197,7 @@ class SolverConfig:
     proposal_geodesic_candidates: int = 5
     proposal_geodesic_tolerance: float = 0.15
     proposal_geodesic_min_score: float = 0.3
+    proposal_geodesic_fallback: bool = False
     proposal_geodesic_spectral_margin: float = 3.0
     init_z: float = 1.5
     q_maxiter_warm: int = 30
@@ -258,7 +263,7 @@ class SolverConfig:
             0 <= self.proposal_geodesic_min_score <= 1
         ):
             raise bad("proposal_geodesic_min_score", "a number in [0, 1]")
-        for name in ("proposal_select", "proposal_geodesic"):
+        for name in ("proposal_select", "proposal_geodesic", "proposal_geodesic_fallback"):
             if not isinstance(getattr(self, name), bool | np.bool_):
                 raise bad(name, "true or false")
             setattr(self, name, bool(getattr(self, name)))

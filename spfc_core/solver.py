@@ -268,9 +268,10 @@ def proposal_Z(
 ) -> NDArray:
     """Initial Z from region proposals: geodesically consistent placements
     (:mod:`spfc_core.localisation`, ``proposal_geodesic``) and descriptor votes
-    (:mod:`spfc_core.proposals`). With the spectral choice on, a placed part falls back to
-    its votes where the vote region matches the part's Dirichlet spectrum
-    ``proposal_geodesic_spectral_margin`` times better (R_part of the binary region).
+    (:mod:`spfc_core.proposals`). With ``proposal_geodesic_fallback`` and the spectral choice
+    on, a placed part falls back to its votes where the vote region matches the part's
+    Dirichlet spectrum ``proposal_geodesic_spectral_margin`` times better (R_part of the
+    binary region).
     ``check`` is called between steps (raises to cancel)."""
     from .proposals import propose_regions, regions_from_scores, select_regions
 
@@ -278,8 +279,9 @@ def proposal_Z(
     select = (
         cfg.proposal_select and cfg.gamma1 > 0 and len(state.parts) >= cfg.proposal_select_min_parts
     )
+    fallback = select and cfg.proposal_geodesic_fallback
     areas = np.array([p.area for p in state.parts])
-    if placed is not None and all(p is not None for p in placed) and not select:
+    if placed is not None and all(p is not None for p in placed) and not fallback:
         scores = np.array(placed)
         state.proposal_scores = scores
         masks = regions_from_scores(scores, areas, state.full.mass, joint=cfg.joint)
@@ -319,7 +321,7 @@ def proposal_Z(
         vote_masks, vote_scores = masks, scores
         scores = np.array([v if p is None else p for p, v in zip(placed, scores, strict=True)])
         masks = regions_from_scores(scores, areas, state.full.mass, joint=cfg.joint)
-        if select:  # R_part of the binary regions chooses between placement and votes
+        if fallback:  # R_part of the binary regions chooses between placement and votes
             from .localisation import spectrally_preferred
 
             keep = spectrally_preferred(

@@ -153,6 +153,7 @@ def test_cancel_between_placements(blob, monkeypatch) -> None:
         ("proposal_geodesic_min_parts", 0),
         ("reloc_blend_placed", 1.5),
         ("proposal_geodesic_spectral_margin", 0.0),
+        ("proposal_geodesic_fallback", 1),
     ],
 )
 def test_config_rejects_bad_placement_values(field, value) -> None:
@@ -183,3 +184,12 @@ def test_the_spectrum_keeps_the_placement_only_where_it_matches_better(blob) -> 
     assert loc.spectrally_preferred(blob.full, wrong, regs, spectra, margin=1e9) == [True] * 3
     keep = loc.spectrally_preferred(blob.full, wrong, regs, [None] * 3, placed=[1, None, 1])
     assert keep == [True, False, True]  # no spectrum: kept; no placement: not compared
+
+
+def test_the_spectral_fallback_runs_the_multi_start_only_when_asked(blob) -> None:
+    cfg = dataclasses.replace(_cheap_config(), max_outer=0, gamma1=1.0)
+    state = solve(blob.full, blob.parts, cfg)
+    assert state.proposal_choice == []  # every part placed: no vote multi-start
+    assert all(p is not None for p in state.proposal_placements)
+    on = solve(blob.full, blob.parts, dataclasses.replace(cfg, proposal_geodesic_fallback=True))
+    assert len(on.proposal_choice) == 3
