@@ -130,7 +130,12 @@ def test_callback_and_shapes(generated) -> None:
     # one z-step start and one record of changed labels per outer iteration
     assert len(state.z_starts) == len(state.energy_history) >= 1
     grid = {(k, t) for k in cfg.proposal_select_knn for t in cfg.proposal_select_heat_t}
-    assert len(state.proposal_choice) == 3 and set(state.proposal_choice) <= grid  # R_part on
+    placed = [p is not None for p in state.proposal_placements]
+    assert len(placed) == 3
+    if all(placed):  # placed parts skip the vote multi-start (proposal_geodesic_fallback off)
+        assert state.proposal_choice == []
+    else:  # R_part on: the multi-start runs for every part
+        assert len(state.proposal_choice) == 3 and set(state.proposal_choice) <= grid
     assert all(e.shape == state.etas.shape and e.dtype == np.float32 for e in state.z_starts)
     for start, rec in zip(state.z_starts, state.energy_history, strict=True):
         assert 0 <= rec["z_label_changes"] <= start[1:].size
@@ -182,7 +187,8 @@ def test_cancel_during_the_proposal_choice(generated, monkeypatch) -> None:
         return orig(*args, **kwargs)
 
     monkeypatch.setattr(hamiltonian, "region_spectral_mismatch", cancel_at_first_solve)
-    cfg = dataclasses.replace(_cheap_config(), gamma1=1.0)
+    # the vote multi-start (placed parts skip it)
+    cfg = dataclasses.replace(_cheap_config(), gamma1=1.0, proposal_geodesic=False)
     with pytest.raises(Cancelled):
         solve(generated.full, generated.parts, cfg, Reporter(None, ev))
     assert len(calls) == 1  # checked before the next eigen-solve
