@@ -193,3 +193,16 @@ def test_the_spectral_fallback_runs_the_multi_start_only_when_asked(blob) -> Non
     assert all(p is not None for p in state.proposal_placements)
     on = solve(blob.full, blob.parts, dataclasses.replace(cfg, proposal_geodesic_fallback=True))
     assert len(on.proposal_choice) == 3
+
+
+def test_benchmark_dev_split_holds_shapes_1_2_and_the_odd_ones() -> None:
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "benchmarks" / "bench_localization.py"
+    spec = importlib.util.spec_from_file_location("bench_localization", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    dev = [n for n in (f"cuts_cat_shape_{k}" for k in range(1, 16)) if mod.is_dev_partial(n)]
+    assert dev == [f"cuts_cat_shape_{k}" for k in (1, 2, 3, 5, 7, 9, 11, 13, 15)]
+    assert not mod.is_dev_partial("holes_wolf_shape_4")
