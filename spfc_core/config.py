@@ -127,11 +127,8 @@ class SolverConfig(CheckedConfig):
         Place every part as a whole before the descriptor votes
         (:mod:`spfc_core.placement`): anchor matches that agree on geodesic distances, then a
         dense map from the geodesic proximity to the kept anchors; its image density replaces
-        the part's vote density. Parts without a placement keep the votes. With the spectral
-        choice (``proposal_select``) a part falls back to its votes where the vote region
-        matches the part's Dirichlet spectrum ``proposal_geodesic_spectral_margin`` times better
-        than the placement's region. Chosen on the development split (BENCHMARKS.md,
-        "Localisation").
+        the part's vote density. Parts without a placement keep the votes. Chosen on the
+        development split (BENCHMARKS.md, "Localisation").
     proposal_geodesic_min_parts : int
         The placement runs only for problems with at least this many parts (default 2: the
         pairwise path is unchanged).
@@ -143,6 +140,11 @@ class SolverConfig(CheckedConfig):
         Relative tolerance of the geodesic agreement of two anchor matches.
     proposal_geodesic_min_score : float
         Placements scoring below this (consistency in [0, 1]) are not used.
+    proposal_geodesic_fallback : bool
+        With the spectral choice (``proposal_select``), a placed part falls back to its votes
+        where the vote region matches the part's Dirichlet spectrum
+        ``proposal_geodesic_spectral_margin`` times better than the placement's region. Off by
+        default: neutral on the development split, and it costs the 9-setting multi-start.
     proposal_geodesic_spectral_margin : float
         How much better the vote region's spectrum must match before it replaces a placement
         (the spectrum prefers smoother regions, so 1 replaced good placements on the
@@ -202,6 +204,7 @@ class SolverConfig(CheckedConfig):
     proposal_geodesic_candidates: int = 5
     proposal_geodesic_tolerance: float = 0.15
     proposal_geodesic_min_score: float = 0.3
+    proposal_geodesic_fallback: bool = False
     proposal_geodesic_spectral_margin: float = 3.0
     init_z: float = 1.5
     q_maxiter_warm: int = 30
@@ -241,6 +244,7 @@ class SolverConfig(CheckedConfig):
         "proposal_geodesic_candidates": integer(1),
         "proposal_geodesic_tolerance": real(0.0, lo_open=True),
         "proposal_geodesic_min_score": real(0.0, 1.0),
+        "proposal_geodesic_fallback": flag(),
         "proposal_geodesic_spectral_margin": real(0.0, lo_open=True),
         "init_z": real(0.0, lo_open=True),
         "q_maxiter_warm": integer(0),

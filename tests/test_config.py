@@ -64,6 +64,7 @@ BAD = [
     ("solver.proposal_geodesic_candidates", 0, INT_GE1),
     ("solver.proposal_geodesic_tolerance", 0.0, POS),
     ("solver.proposal_geodesic_min_score", 1.5, "a number in [0, 1]"),
+    ("solver.proposal_geodesic_fallback", "no", FLAG),
     ("solver.proposal_geodesic_spectral_margin", -1.0, POS),
     ("solver.reloc_blend_placed", 2.0, "a number in [0, 1]"),
     ("solver.init_z", 0.0, POS),

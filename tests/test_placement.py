@@ -153,6 +153,7 @@ def test_cancel_between_placements(blob, monkeypatch) -> None:
         ("proposal_geodesic_min_parts", 0),
         ("reloc_blend_placed", 1.5),
         ("proposal_geodesic_spectral_margin", 0.0),
+        ("proposal_geodesic_fallback", 1),
     ],
 )
 def test_config_rejects_bad_placement_values(field, value) -> None:
@@ -183,3 +184,25 @@ def test_the_spectrum_keeps_the_placement_only_where_it_matches_better(blob) -> 
     assert loc.spectrally_preferred(blob.full, wrong, regs, spectra, margin=1e9) == [True] * 3
     keep = loc.spectrally_preferred(blob.full, wrong, regs, [None] * 3, placed=[1, None, 1])
     assert keep == [True, False, True]  # no spectrum: kept; no placement: not compared
+
+
+def test_the_spectral_fallback_runs_the_multi_start_only_when_asked(blob) -> None:
+    cfg = dataclasses.replace(_cheap_config(), max_outer=0, gamma1=1.0)
+    state = solve(blob.full, blob.parts, cfg)
+    assert state.proposal_choice == []  # every part placed: no vote multi-start
+    assert all(p is not None for p in state.proposal_placements)
+    on = solve(blob.full, blob.parts, dataclasses.replace(cfg, proposal_geodesic_fallback=True))
+    assert len(on.proposal_choice) == 3
+
+
+def test_benchmark_dev_split_holds_shapes_1_2_and_the_odd_ones() -> None:
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "benchmarks" / "bench_localization.py"
+    spec = importlib.util.spec_from_file_location("bench_localization", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    dev = [n for n in (f"cuts_cat_shape_{k}" for k in range(1, 16)) if mod.is_dev_partial(n)]
+    assert dev == [f"cuts_cat_shape_{k}" for k in (1, 2, 3, 5, 7, 9, 11, 13, 15)]
+    assert not mod.is_dev_partial("holes_wolf_shape_4")
