@@ -42,7 +42,7 @@ import potpourri3d as pp3d
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import Cancelled, InputError, MeshError
-from .iou import (  # re-exported: region IoU is its own module
+from .iou import (  # region IoU has its own module; its names are re-exported here
     _as_index_array,
     gt_region,
     indicator_iou,

@@ -32,7 +32,7 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from .errors import MeshError
-from .meshio import (  # re-exported: mesh files and raw arrays are read in meshio
+from .meshio import (  # files and raw arrays are read in meshio; re-exported here
     MERGE_TOLERANCE,
     SUPPORTED_SUFFIXES,
     _warn,
