@@ -123,6 +123,30 @@ class SolverConfig(CheckedConfig):
         The choice runs only for problems with at least this many parts (default 2): for one
         piece covering half the shape the candidate regions differ little, the spectrum picks
         the smoother one, and the later steps do worse from it.
+    proposal_geodesic : bool
+        Place every part as a whole before the descriptor votes
+        (:mod:`spfc_core.placement`): anchor matches that agree on geodesic distances, then a
+        dense map from the geodesic proximity to the kept anchors; its image density replaces
+        the part's vote density. Parts without a placement keep the votes. With the spectral
+        choice (``proposal_select``) a part falls back to its votes where the vote region
+        matches the part's Dirichlet spectrum ``proposal_geodesic_spectral_margin`` times better
+        than the placement's region. Chosen on the development split (BENCHMARKS.md,
+        "Localisation").
+    proposal_geodesic_min_parts : int
+        The placement runs only for problems with at least this many parts (default 2: the
+        pairwise path is unchanged).
+    proposal_geodesic_anchors : int
+        Anchors per part.
+    proposal_geodesic_candidates : int
+        Candidate full-shape places per anchor.
+    proposal_geodesic_tolerance : float
+        Relative tolerance of the geodesic agreement of two anchor matches.
+    proposal_geodesic_min_score : float
+        Placements scoring below this (consistency in [0, 1]) are not used.
+    proposal_geodesic_spectral_margin : float
+        How much better the vote region's spectrum must match before it replaces a placement
+        (the spectrum prefers smoother regions, so 1 replaced good placements on the
+        development split).
     init_z : float
         |z| of the binary initial indicators (η = 0.95 / 0.05 for 1.5).
     q_maxiter_warm : int
@@ -139,6 +163,10 @@ class SolverConfig(CheckedConfig):
         The map's targets are restricted to the current region grown by this many rings.
     reloc_blend : float
         Weight of the descriptor-vote density mixed into the map-image density (0 = map only).
+    reloc_blend_placed : float
+        The same weight for the parts with a geodesic placement (``proposal_geodesic``): their
+        placement density, mixed into every re-localisation, keeps the loop near the placement.
+        Chosen on the development split (BENCHMARKS.md, "Localisation").
     reloc_zoomout : bool
         Upsample each map by a light partial ZoomOut (10 → r_i, subsampled) before taking its
         image for the re-localisation (the raw nearest-neighbour map is noisy near the
@@ -168,6 +196,13 @@ class SolverConfig(CheckedConfig):
     proposal_select_heat_t: tuple[float, ...] = (0.01, 0.03, 0.1)
     proposal_select_k: int = 8
     proposal_select_min_parts: int = 2
+    proposal_geodesic: bool = True
+    proposal_geodesic_min_parts: int = 2
+    proposal_geodesic_anchors: int = 16
+    proposal_geodesic_candidates: int = 5
+    proposal_geodesic_tolerance: float = 0.15
+    proposal_geodesic_min_score: float = 0.3
+    proposal_geodesic_spectral_margin: float = 3.0
     init_z: float = 1.5
     q_maxiter_warm: int = 30
     final_q_step: bool = True
@@ -175,6 +210,7 @@ class SolverConfig(CheckedConfig):
     reloc_heat_t: float = 0.01
     reloc_rings: int = 3
     reloc_blend: float = 0.0
+    reloc_blend_placed: float = 0.5
     reloc_zoomout: bool = True
     reloc_zoomout_step: int = 2
     reloc_z: float = 0.0
@@ -199,6 +235,13 @@ class SolverConfig(CheckedConfig):
         "proposal_select_heat_t": reals(0.0),
         "proposal_select_k": integer(1),
         "proposal_select_min_parts": integer(1),
+        "proposal_geodesic": flag(),
+        "proposal_geodesic_min_parts": integer(1),
+        "proposal_geodesic_anchors": integer(3),
+        "proposal_geodesic_candidates": integer(1),
+        "proposal_geodesic_tolerance": real(0.0, lo_open=True),
+        "proposal_geodesic_min_score": real(0.0, 1.0),
+        "proposal_geodesic_spectral_margin": real(0.0, lo_open=True),
         "init_z": real(0.0, lo_open=True),
         "q_maxiter_warm": integer(0),
         "final_q_step": flag(),
@@ -206,6 +249,7 @@ class SolverConfig(CheckedConfig):
         "reloc_heat_t": real(0.0, lo_open=True),
         "reloc_rings": integer(0),
         "reloc_blend": real(0.0, 1.0),
+        "reloc_blend_placed": real(0.0, 1.0),
         "reloc_zoomout": flag(),
         "reloc_zoomout_step": integer(1),
         "reloc_z": real(0.0),
@@ -238,12 +282,19 @@ class RefineConfig(CheckedConfig):
         ``grow_rings`` rings.
     grow_rings : int
     icp_iters : int
+    orientation : bool
+        After the ZoomOut-type refinement, score the map and its compositions with the
+        localised region's extrinsic near-symmetries (descriptor residual + orientation of the
+        mapped triangles), refine the best challenger and keep the lower energy
+        (:mod:`spfc_core.orientation`): it undoes mirrored and turned maps of near-symmetric
+        parts.
     """
 
     method: Literal["regzoomout", "zoomout", "icp", "none"] = "regzoomout"
     non_colliding: bool = True
     grow_rings: int = 3
     icp_iters: int = 20
+    orientation: bool = True
     zoomout: ZoomOutConfig = field(default_factory=ZoomOutConfig)
 
     RULES: ClassVar[dict[str, Rule]] = {
@@ -251,6 +302,7 @@ class RefineConfig(CheckedConfig):
         "non_colliding": flag(),
         "grow_rings": integer(0),
         "icp_iters": integer(1),
+        "orientation": flag(),
         "zoomout": nested(ZoomOutConfig),
     }
 

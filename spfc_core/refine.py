@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 from .config import RefineConfig
 from .errors import InputError
 from .knn import nearest_neighbors
+from .orientation import orient_part
 from .progress import Reporter
 from .solver import SolverState
 from .zoomout import ZoomOut
@@ -137,7 +138,8 @@ def zoomout_part(method: str) -> PartRefiner:
                 f"{info['method']})",
             )
 
-        refiner = ZoomOut(dataclasses.replace(cfg.zoomout, method=method))
+        zcfg = dataclasses.replace(cfg.zoomout, method=method)
+        refiner = ZoomOut(zcfg)
         res = refiner(
             state.evecs_parts[i],
             state.parts[i].mass,
@@ -151,6 +153,8 @@ def zoomout_part(method: str) -> PartRefiner:
             cancel=reporter.cancelled,
             evals_part=state.evals_parts[i],
         )
+        if cfg.orientation:
+            return orient_part(state, i, res.p2p, zcfg, mask, cancel=reporter.cancelled)
         return res.p2p
 
     return refine_part

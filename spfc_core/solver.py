@@ -89,6 +89,12 @@ class SolverState:
         Vote densities of the initial proposals.
     proposal_choice : list of (knn, heat_t)
         The proposal setting every part kept (``SolverConfig.proposal_select``; empty when off).
+    descriptors : ((n, d) ndarray, list of (n_i, d) ndarray) or None
+        The descriptors G of the full shape and F_i of the parts (orientation and confidence
+        checks after the solver read them).
+    proposal_placements : list of Placement or None
+        Every part's geodesically consistent placement (``SolverConfig.proposal_geodesic``;
+        empty when off, ``None`` for a part without a usable placement).
     energy_history : list of dict
     timings : dict
     """
@@ -112,6 +118,8 @@ class SolverState:
     z_starts: list[NDArray] = field(default_factory=list)
     proposal_scores: NDArray | None = None
     proposal_choice: list[tuple[int, float]] = field(default_factory=list)
+    descriptors: tuple[NDArray, list[NDArray]] | None = None
+    proposal_placements: list = field(default_factory=list)
 
 
 def eta_of(z: NDArray) -> NDArray:
@@ -241,11 +249,26 @@ def proposal_Z(
     cfg: SolverConfig,
     check: Callable[[], None] | None = None,
 ) -> NDArray:
-    """Initial Z from descriptor-vote region proposals (:mod:`spfc_core.proposals`);
-    ``check`` is called between steps of the multi-start (raises to cancel)."""
-    from .proposals import propose_regions, select_regions
+    """Initial Z from region proposals: geodesically consistent placements
+    (:mod:`spfc_core.placement`, ``proposal_geodesic``) and descriptor votes
+    (:mod:`spfc_core.proposals`). With the spectral choice on, a placed part falls back to
+    its votes where the vote region matches the part's Dirichlet spectrum
+    ``proposal_geodesic_spectral_margin`` times better (R_part of the binary region).
+    ``check`` is called between steps (raises to cancel)."""
+    from .proposals import propose_regions, regions_from_scores, select_regions
 
-    if cfg.proposal_select and cfg.gamma1 > 0 and len(state.parts) >= cfg.proposal_select_min_parts:
+    placed = _geodesic_placements(state, G, F, cfg, check)
+    select = (
+        cfg.proposal_select and cfg.gamma1 > 0 and len(state.parts) >= cfg.proposal_select_min_parts
+    )
+    areas = np.array([p.area for p in state.parts])
+    if placed is not None and all(p is not None for p in placed) and not select:
+        scores = np.array(placed)
+        state.proposal_scores = scores
+        masks = regions_from_scores(scores, areas, state.full.mass, joint=cfg.joint)
+        return _masks_to_Z(masks, cfg.init_z)
+    spectra: list[NDArray | None] = []
+    if select:
         spectra = [_dirichlet_spectrum(p, cfg.proposal_select_k) for p in state.parts]
         masks, scores, choice = select_regions(
             state.full,
@@ -275,8 +298,69 @@ def proposal_Z(
             heat_t=cfg.proposal_heat_t,
             joint=cfg.joint,
         )
+    if placed is not None:  # placed parts: their densities replace the votes
+        vote_masks, vote_scores = masks, scores
+        scores = np.array([v if p is None else p for p, v in zip(placed, scores, strict=True)])
+        masks = regions_from_scores(scores, areas, state.full.mass, joint=cfg.joint)
+        if select:  # R_part of the binary regions chooses between placement and votes
+            from .placement import spectrally_preferred
+
+            keep = spectrally_preferred(
+                state.full,
+                masks,
+                vote_masks,
+                spectra,
+                placed,
+                check,
+                margin=cfg.proposal_geodesic_spectral_margin,
+            )
+            dropped = [i for i, k in enumerate(keep) if placed[i] is not None and not k]
+            for i in dropped:
+                scores[i] = vote_scores[i]
+                state.proposal_placements[i] = None
+            if dropped:
+                masks = regions_from_scores(scores, areas, state.full.mass, joint=cfg.joint)
     state.proposal_scores = scores
     return _masks_to_Z(masks, cfg.init_z)
+
+
+def _geodesic_placements(
+    state: SolverState,
+    G: NDArray,
+    F: list[NDArray],
+    cfg: SolverConfig,
+    check: Callable[[], None] | None,
+) -> list[NDArray | None] | None:
+    """Map-image density of every part's geodesically consistent placement
+    (:mod:`spfc_core.placement`), ``None`` for a part without a placement scoring at least
+    ``proposal_geodesic_min_score``; ``None`` altogether when the placement is off."""
+    if not cfg.proposal_geodesic or len(state.parts) < cfg.proposal_geodesic_min_parts:
+        return None
+    from .placement import placement_densities
+
+    hyps = placement_densities(
+        state.full,
+        state.parts,
+        G,
+        F,
+        state.evals_full,
+        state.evecs_full,
+        heat_t=cfg.proposal_heat_t,
+        check=check,
+        n_anchors=cfg.proposal_geodesic_anchors,
+        n_candidates=cfg.proposal_geodesic_candidates,
+        knn=cfg.proposal_knn,
+        margin=cfg.descriptors.shot_radius * float(np.sqrt(state.full.area)),
+        rel_tol=cfg.proposal_geodesic_tolerance,
+    )
+    out: list[NDArray | None] = []
+    state.proposal_placements = []
+    for h in hyps:
+        ok = bool(h) and h[0][0].score >= cfg.proposal_geodesic_min_score
+        out.append(h[0][1] if ok else None)
+        state.proposal_placements.append(h[0][0] if ok else None)
+    log.debug("geodesic placement scores: %s", [h[0][0].score if h else None for h in hyps])
+    return out
 
 
 def relocalised_Z(state: SolverState, cfg: SolverConfig, cancel=None) -> NDArray:
@@ -301,8 +385,15 @@ def relocalised_Z(state: SolverState, cfg: SolverConfig, cancel=None) -> NDArray
             map_density(full, part, p2p, state.evals_full, state.evecs_full, cfg.reloc_heat_t)
         )
     scores = np.array(scores)
-    if cfg.reloc_blend > 0 and state.proposal_scores is not None:
-        scores = (1.0 - cfg.reloc_blend) * scores + cfg.reloc_blend * state.proposal_scores
+    if state.proposal_scores is not None:
+        # placed parts keep part of their placement density; the others mix in their votes
+        placed = [
+            i < len(state.proposal_placements) and state.proposal_placements[i] is not None
+            for i in range(len(state.parts))
+        ]
+        w = np.where(placed, cfg.reloc_blend_placed, cfg.reloc_blend)[:, None]
+        if np.any(w > 0):
+            scores = (1.0 - w) * scores + w * state.proposal_scores
     masks = regions_from_scores(
         scores, np.array([p.area for p in state.parts]), full.mass, joint=cfg.joint
     )
@@ -511,6 +602,7 @@ def solve(
     )
     reporter.emit("setup", message="descriptors")
     G, F = compute_descriptors(full_n, parts_n, cfg.descriptors, evals_full, evecs_full, eig_parts)
+    state.descriptors = (G, F)
     A = [part_coefficients(state.evecs_parts[i], p.mass, F[i]) for i, p in enumerate(parts_n)]
     reporter.emit("setup", message="part regulariser")
     regularizers = PartRegularizerSet(full_n, parts_n, cfg.hamiltonian) if cfg.gamma1 > 0 else None
