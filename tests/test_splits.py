@@ -164,7 +164,8 @@ def test_faust_cross_subject_problems(faust_root: Path) -> None:
 
 @pytest.fixture(scope="module")
 def shrec_root(tmp_path_factory) -> Path:
-    """A SHREC'16-like folder: class ``ball``, cuts shapes 1, 4 and 5 (each the full ball)."""
+    """A SHREC'16-like folder: class ``ball``, cuts shapes 1, 4 and 5 (each the ball with its top
+    cap cut off: a part needs a boundary)."""
     root = tmp_path_factory.mktemp("shrec")
     for sub in ("null", "cuts", "holes"):
         (root / sub).mkdir()
@@ -173,10 +174,16 @@ def shrec_root(tmp_path_factory) -> Path:
     vf = np.full(ball.n_vertices, -1)
     vf[ball.faces.ravel()] = np.repeat(np.arange(ball.n_faces), 3)
     w = (ball.faces[vf] == np.arange(ball.n_vertices)[:, None]).astype(float)
+    z = ball.vertices[:, 2]
+    kept = np.flatnonzero((z[ball.faces] < 0.5 * z.max()).all(axis=1))
+    used = np.unique(ball.faces[kept])
+    remap = np.full(ball.n_vertices, -1)
+    remap[used] = np.arange(len(used))
     for k in (1, 4, 5):
         name = f"cuts_ball_shape_{k}"
-        _gz_off(root / "cuts" / f"{name}.off.gz", 1.01 * ball.vertices, ball.faces)
-        write_baryc_gt(root / "cuts" / f"{name}.baryc_gt", vf, w)
+        cut_faces = remap[ball.faces[kept]]
+        _gz_off(root / "cuts" / f"{name}.off.gz", 1.01 * ball.vertices[used], cut_faces)
+        write_baryc_gt(root / "cuts" / f"{name}.baryc_gt", vf[used], w[used])
     return root
 
 
