@@ -76,11 +76,14 @@ def _write(path: Path, results: dict[str, Any]) -> None:
     tmp.replace(path)
 
 
-def run_all(data: str | None, limit: int | None, out: Path) -> dict[str, Any]:
+def run_all(
+    data: str | None, limit: int | None, out: Path, config: MatchConfig | None = None
+) -> dict[str, Any]:
     """Run the demo, then the dev pairs; ``out`` is rewritten after every problem, and
-    problems already in it are not run again (resume)."""
+    problems already in it are not run again (resume). ``config`` defaults to ``MatchConfig()``
+    (a file lets a refactor be compared with intended method changes switched off)."""
     results: dict[str, Any] = json.loads(out.read_text()) if out.is_file() else {}
-    config = MatchConfig()
+    config = config or MatchConfig()
     if "demo" not in results:
         demo = load_demo()
         result = match(demo.full, demo.parts, config)
@@ -166,7 +169,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--data", default=None, help="dataset folder (default: $SPFC_DATA)")
     ap.add_argument("--out", type=Path, help="JSON file to write (resumed when it exists)")
     ap.add_argument("--compare", type=Path, default=None, help="earlier JSON to compare with")
-    ap.add_argument("--tol", type=float, default=1e-9)
+    ap.add_argument("--tol", type=float, default=1e-9, help="largest allowed difference")
+    ap.add_argument(
+        "--config",
+        type=Path,
+        default=None,
+        help="MatchConfig file (TOML/JSON) to run with (default: the built-in defaults)",
+    )
     ap.add_argument("--limit", type=int, default=None, help="only the first N pairs (debug)")
     ap.add_argument(
         "--no-run",
@@ -184,7 +193,8 @@ def main(argv: list[str] | None = None) -> int:
             results = json.loads(args.out.read_text())
         else:
             args.out.parent.mkdir(parents=True, exist_ok=True)
-            results = run_all(args.data, args.limit, args.out)
+            config = MatchConfig.from_file(args.config) if args.config else None
+            results = run_all(args.data, args.limit, args.out, config)
     except (InputError, OSError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
