@@ -285,11 +285,11 @@ def test_iou_table_and_error_curve(demo_run) -> None:
             report["parts"][r]["mean_geodesic_error"], abs=1e-3
         )
     # the pooled row is what `spfc match` prints as "all parts"; the mean weighs parts equally
-    assert table.cell_text(n, 0) == "all points (pooled)"
+    assert " ".join(table.cell_text(n, 0).split()) == "all points (pooled)"
     assert float(table.cell_text(n, 2)) == pytest.approx(
         report["all"]["mean_geodesic_error"], abs=1e-3
     )
-    assert table.cell_text(n + 1, 0) == "mean over parts"
+    assert " ".join(table.cell_text(n + 1, 0).split()) == "mean over parts"
     part_means = [report["parts"][r]["mean_geodesic_error"] for r in range(n)]
     assert float(table.cell_text(n + 1, 2)) == pytest.approx(np.mean(part_means), abs=1e-3)
     assert float(table.cell_text(n + 1, 1)) == pytest.approx(report["all"]["mean_iou"], abs=1e-3)

@@ -27,6 +27,9 @@ log = logging.getLogger(__name__)
 
 COLUMNS = ("Part", "IoU", "Mean err.", "≤ 0.05", "≤ 0.075")
 
+SUMMARY_TEXT = {"pooled": "all points\n(pooled)", "mean": "mean over\nparts"}
+"""The summary rows' labels as shown: on two lines, so that the narrow dock keeps the numbers."""
+
 SUMMARY_TOOLTIPS = {
     "pooled": "Every evaluated point of every part counts once (as `spfc match` reports)",
     "mean": "Mean of the per-part values: every part counts the same",
@@ -58,7 +61,10 @@ class IouTable(QTableWidget):
         super().__init__(0, len(COLUMNS), parent)
         self.setHorizontalHeaderLabels(COLUMNS)
         self.verticalHeader().setVisible(False)
-        self.horizontalHeader().setSectionResizeMode(QHeaderView.ResizeMode.Stretch)
+        self.verticalHeader().setSectionResizeMode(QHeaderView.ResizeMode.ResizeToContents)
+        header = self.horizontalHeader()
+        header.setSectionResizeMode(QHeaderView.ResizeMode.ResizeToContents)
+        header.setSectionResizeMode(0, QHeaderView.ResizeMode.Stretch)  # names elide
         self.setEditTriggers(QTableWidget.EditTrigger.NoEditTriggers)
         self.setAlternatingRowColors(True)
         self.rows: list[InspectionRow] = []
@@ -69,7 +75,8 @@ class IouTable(QTableWidget):
         self.setRowCount(len(self.rows))
         for r, row in enumerate(self.rows):
             v = row.values
-            texts = (row.label, _fmt(v[0]), _fmt(v[1]), _fmt(v[2], True), _fmt(v[3], True))
+            label = SUMMARY_TEXT.get(row.kind, row.label)
+            texts = (label, _fmt(v[0]), _fmt(v[1]), _fmt(v[2], True), _fmt(v[3], True))
             for c, text in enumerate(texts):
                 item = QTableWidgetItem(text)
                 if row.kind != "part":

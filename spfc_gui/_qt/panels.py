@@ -124,8 +124,8 @@ class InspectionPanel(QWidget):
         self.legend.setWordWrap(True)
         layout = QVBoxLayout(self)
         layout.setContentsMargins(2, 2, 2, 2)
-        layout.addWidget(self.iou_table, stretch=2)
-        layout.addWidget(self.error_curve, stretch=3)
+        layout.addWidget(self.iou_table, stretch=1)  # room for the parts and two summary rows
+        layout.addWidget(self.error_curve, stretch=1)
         layout.addWidget(self.legend)
 
     def show_problem(self, problem: ProblemModel) -> None:
