@@ -5,8 +5,8 @@ with ``η(z) = ½ (tanh z + 1)`` and are scale-invariant by construction (normal
 ``area(Y)`` or ``sqrt(area(Y))`` inside), so one set of weights works in normalised and in TOSCA
 units.
 
-Mumford–Shah (algorithms.md §4)
--------------------------------
+Mumford–Shah (docs/method-notes.md, "Mumford–Shah term")
+--------------------------------------------------------
 PFM/NRP apply the discrete MS functional to the raw variable ``v`` with
 ``η = ½ tanh(6(v - ½)) + ½``. SPFC's variable is ``z = 6(v - ½)``, so we evaluate
 ``MS(z) = MS_PFM(v)`` at ``v = z/6 + ½``: per triangle ``T = (a, b, c)`` with
@@ -44,12 +44,14 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .errors import InputError
 from .mesh import Shape
+from .validation import CheckedConfig, Rule, real
 
 log = logging.getLogger(__name__)
 
@@ -80,6 +82,12 @@ class MumfordShah:
         if not delta >= 0:
             raise InputError("delta", f"must be >= 0, got {delta}")
         self.n = full.n_vertices
+        self._cloud = None
+        if full.is_point_cloud:  # the same term on the robust Laplacian's weights
+            from .pointcloud import PointCloudMumfordShah
+
+            self._cloud = PointCloudMumfordShah(full, sigma, delta)
+            return
         self.faces = np.asarray(full.faces, dtype=np.int64)
         x = full.vertices
         e1 = x[self.faces[:, 1]] - x[self.faces[:, 0]]
@@ -104,6 +112,8 @@ class MumfordShah:
         energy : float
         grad : (n,) ndarray
         """
+        if self._cloud is not None:
+            return self._cloud.energy_and_grad(z)
         z = np.asarray(z, dtype=np.float64)
         if z.shape != (self.n,):
             raise InputError("z", f"expected shape ({self.n},), got {z.shape}")
@@ -138,7 +148,7 @@ class MumfordShah:
 
 
 @dataclass(frozen=True)
-class SegmentationConfig:
+class SegmentationConfig(CheckedConfig):
     """Weights and parameters of :class:`SegmentationTerms`.
 
     The defaults are starting values in SPFC's dimensionless units, not tuned; reference
@@ -163,6 +173,14 @@ class SegmentationConfig:
     area_weight: float = 1e2
     ms_sigma: float = 0.2
     ms_delta: float = 1e-6
+
+    RULES: ClassVar[dict[str, Rule]] = {
+        "ms_weight": real(0.0),
+        "partition_weight": real(0.0),
+        "area_weight": real(0.0),
+        "ms_sigma": real(0.0, lo_open=True),
+        "ms_delta": real(0.0),
+    }
 
 
 class SegmentationTerms:
