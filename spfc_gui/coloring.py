@@ -121,6 +121,30 @@ def checkerboard(size: int = 512, squares: int = 8) -> NDArray[np.uint8]:
     return (np.clip(img, 0, 1) * 255 + 0.5).astype(np.uint8)
 
 
+def sample_texture(image: NDArray, uv: NDArray) -> NDArray[np.uint8]:
+    """The colour of ``image`` at each ``uv`` (nearest pixel), as a texture would draw it.
+
+    Point clouds are drawn as splats, which take no texture: their texture transfer shows
+    these colours instead. Row 0 of ``image`` is its top (``v = 1``), as in ``pv.Texture``.
+
+    Parameters
+    ----------
+    image : (h, w, 3) or (h, w, 4) uint8 ndarray
+    uv : (n, 2) array
+        Texture coordinates in [0, 1] (clipped).
+
+    Returns
+    -------
+    (n, 3) uint8 ndarray
+    """
+    img = np.asarray(image)
+    h, w = img.shape[:2]
+    uv = np.clip(np.nan_to_num(np.asarray(uv, dtype=np.float64)), 0.0, 1.0)
+    cols = np.minimum((uv[:, 0] * w).astype(np.int64), w - 1)
+    rows = np.minimum(((1.0 - uv[:, 1]) * h).astype(np.int64), h - 1)
+    return np.ascontiguousarray(img[rows, cols, :3], dtype=np.uint8)
+
+
 def spherical_uv(vertices: NDArray) -> NDArray[np.float32]:
     """UVs from spherical coordinates around the centroid in the principal-axes frame.
 

@@ -12,8 +12,10 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from spfc_core.fileio import atomic_write_path
+from spfc_core.pointcloud import POINT_CLOUD_SUFFIXES
 
-MESH_SUFFIXES = (".off", ".ply", ".obj", ".stl")
+MESH_SUFFIXES = (".off", ".ply", ".obj", ".stl", *POINT_CLOUD_SUFFIXES)
+"""Suffixes of shape files: meshes and point clouds (``.xyz``, ``.pts``, ``.npy``)."""
 GT_SUFFIXES = (".map", ".baryc_gt", ".baryc_gt_sym")
 MAX_RECENT = 8
 

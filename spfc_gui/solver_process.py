@@ -241,11 +241,19 @@ def shape_to_dict(shape: Shape) -> dict[str, Any]:
         "source": shape.source,
         "vertex_ids": None if shape.vertex_ids is None else np.asarray(shape.vertex_ids),
         "n_source_vertices": shape.n_source_vertices,
+        "point_normals": None if shape.point_normals is None else np.asarray(shape.point_normals),
+        "file_to_vertex": None
+        if shape.file_to_vertex is None
+        else np.asarray(shape.file_to_vertex),
     }
 
 
 def shape_from_dict(d: dict[str, Any]) -> Shape:
-    """A :class:`~spfc_core.Shape` with the same vertices, faces, vertex ids and names."""
+    """A :class:`~spfc_core.Shape` with the same vertices, faces, vertex ids and names.
+
+    Point normals (point clouds) and the file-vertex table (merged duplicates) travel too:
+    without them the child would re-estimate normals and export maps in the wrong order.
+    """
     return Shape(
         d["vertices"],
         d["faces"],
@@ -253,6 +261,8 @@ def shape_from_dict(d: dict[str, Any]) -> Shape:
         source=d["source"],
         vertex_ids=d["vertex_ids"],
         n_source_vertices=d["n_source_vertices"],
+        point_normals=d.get("point_normals"),
+        file_to_vertex=d.get("file_to_vertex"),
     )
 
 

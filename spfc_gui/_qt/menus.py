@@ -8,10 +8,16 @@ from typing import TYPE_CHECKING
 from PySide6.QtGui import QAction, QKeySequence
 from PySide6.QtWidgets import QFileDialog
 
+from ..files import MESH_SUFFIXES
+
 if TYPE_CHECKING:
     from .main_window import MainWindow
 
-MESH_FILTER = "Meshes (*.off *.ply *.obj *.stl *.gz);;All files (*)"
+MESH_FILTER = (
+    "Meshes and point clouds ("
+    + " ".join(f"*{suffix}" for suffix in MESH_SUFFIXES)
+    + " *.gz);;All files (*)"
+)
 GT_FILTER = "Ground truth (*.map *.baryc_gt *.baryc_gt_sym *.gz);;All files (*)"
 
 

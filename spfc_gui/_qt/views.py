@@ -26,6 +26,8 @@ from .. import coloring, palette
 
 MESH_ACTOR = "shape"
 """Actor name of the shape's surface in its plotter."""
+POINT_SIZE = 7
+"""Diameter in pixels of the splat drawn for each point of a point cloud."""
 
 MARKER_ACTOR = "marker"
 """Actor name of the picked-vertex marker."""
@@ -113,7 +115,10 @@ def shape_to_polydata(shape: Shape) -> pv.PolyData:
     -------
     pyvista.PolyData
         ``n`` points, ``f`` triangles, active point normals ``"Normals"`` of shape ``(n, 3)``.
+        For a point cloud (no faces) ``n`` points and one vertex cell each.
     """
+    if shape.is_point_cloud:
+        return pv.PolyData(np.array(shape.vertices, dtype=np.float64))
     cells = np.empty((shape.n_faces, 4), dtype=np.int64)
     cells[:, 0] = 3
     cells[:, 1:] = shape.faces
@@ -201,11 +206,36 @@ class ShapeView(QFrame):
         self.marked_vertex = None
         self.plotter.clear_actors()
         self._add_surface("rgb")
-        self._details = f"{shape.n_vertices:,} vertices, {shape.n_faces:,} faces"
+        if shape.is_point_cloud:
+            self._details = f"{shape.n_vertices:,} points"
+        else:
+            self._details = f"{shape.n_vertices:,} vertices, {shape.n_faces:,} faces"
         self._set_title(shape.name, self._details)
         self.reset_view()
 
+    @property
+    def is_point_cloud(self) -> bool:
+        """True when the shown shape is a point cloud (drawn as splats)."""
+        return self.shape is not None and self.shape.is_point_cloud
+
     def _add_surface(self, mode: str) -> None:
+        if self.is_point_cloud:
+            # splats: spheres of POINT_SIZE pixels, coloured per point; no faces to cull or
+            # shade smoothly, and no texture (show_texture samples it per point)
+            self.plotter.add_mesh(
+                self.mesh,
+                scalars="rgb",
+                rgb=True,
+                name=MESH_ACTOR,
+                render_points_as_spheres=True,
+                point_size=POINT_SIZE,
+                reset_camera=False,
+                pickable=True,
+                ambient=0.2,
+                diffuse=0.85,
+            )
+            self.mode = "rgb"
+            return
         kwargs = dict(
             name=MESH_ACTOR,
             interpolation="gouraud",
@@ -240,6 +270,9 @@ class ShapeView(QFrame):
     def show_texture(self, uv: np.ndarray, texture: pv.Texture, render: bool = True) -> None:
         """Texture the surface: ``uv`` is ``(n, 2)`` in [0, 1], ``texture`` a ``pv.Texture``."""
         if self.mesh is None:
+            return
+        if self.is_point_cloud:
+            self.show_colors(coloring.sample_texture(texture.to_array(), uv), render)
             return
         self.mesh.active_texture_coordinates = np.asarray(uv, dtype=np.float32)
         if self.mode != "texture" or texture is not self._texture_source:
