@@ -397,6 +397,9 @@ def test_export_writes_files_that_parse(demo_run, tmp_path, monkeypatch) -> None
         raise OSError("disk full")
 
     monkeypatch.setattr(export, "export_result", broken)
+    monkeypatch.setattr(
+        QMessageBox, "question", lambda *a, **k: QMessageBox.StandardButton.Yes
+    )  # out holds the first export: replace it
     assert window.export_correspondences(out) is None
     assert calls and "disk full" in calls[0][1]
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before

@@ -665,13 +665,31 @@ class MainWindow(QMainWindow):
     # ---- export --------------------------------------------------------------------------
 
     def export_correspondences(self, outdir: str | Path) -> list[Path] | None:
-        """Write the files of ``spfc match`` into ``outdir`` (atomically); ``None`` on error."""
+        """Write the files of ``spfc match`` into ``outdir`` (atomically); ``None`` on error.
+
+        A folder holding an earlier run is replaced only after a yes to "Replace the earlier
+        run?"; a folder with other files is refused with the core's message (nothing deleted).
+        """
+        from spfc_core.export import holds_run
+
         if self.model.result is None or self.model.full is None:
             self.show_error("Nothing to export", "run Match first")
             return None
+        overwrite = holds_run(outdir)
+        if overwrite:
+            answer = QMessageBox.question(
+                self,
+                "Replace the earlier run?",
+                f"{outdir} holds an earlier spfc run. Replace that run's files with this one?",
+                QMessageBox.StandardButton.Yes | QMessageBox.StandardButton.No,
+                QMessageBox.StandardButton.No,
+            )
+            if answer != QMessageBox.StandardButton.Yes:
+                self.statusBar().showMessage(f"Export cancelled: {outdir} left as it was", 8000)
+                return None
         QApplication.setOverrideCursor(Qt.CursorShape.WaitCursor)
         try:  # export_result is atomic: a failure leaves outdir as it was
-            written = self.model.export(outdir)
+            written = self.model.export(outdir, overwrite=overwrite)
         except (SPFCError, OSError, ValueError) as exc:
             self.show_error("Export failed", f"{outdir}: {exc}")
             return None

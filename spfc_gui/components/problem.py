@@ -249,12 +249,14 @@ class ProblemModel:
         if self.is_empty():
             return "No shapes loaded: File ▸ Open full shape, then File ▸ Add parts"
         full = self._full
-        head = f"Full: {full.name} ({full.n_vertices:,} vertices)" if full else "Full: none"
+        unit = "points" if full is not None and full.is_point_cloud else "vertices"
+        head = f"Full: {full.name} ({full.n_vertices:,} {unit})" if full else "Full: none"
         if not self._parts:
             return f"{head}  |  Parts: none"
         items = ", ".join(f"{p.name} ({p.n_vertices:,})" for p in self._parts)
         total = sum(p.n_vertices for p in self._parts)
-        return f"{head}  |  {len(self._parts)} parts, {total:,} vertices: {items}"
+        unit = "points" if all(p.is_point_cloud for p in self._parts) else "vertices"
+        return f"{head}  |  {len(self._parts)} parts, {total:,} {unit}: {items}"
 
     def recent_entry(self) -> dict | None:
         """The problem as a recent-files entry (``full``, ``parts``, ``gts`` paths), or
@@ -268,8 +270,13 @@ class ProblemModel:
             "gts": list(self._gt_paths),
         }
 
-    def export(self, outdir: str | Path, command: str = "spfc-gui export") -> list[Path]:
+    def export(
+        self, outdir: str | Path, command: str = "spfc-gui export", overwrite: bool = False
+    ) -> list[Path]:
         """Write the files of ``spfc match`` for the result into ``outdir`` (atomically).
+
+        ``outdir`` must be new or empty, or hold an earlier run and ``overwrite`` be true (that
+        run is then replaced as a whole); a folder with other files is always refused.
 
         Raises
         ------
@@ -302,5 +309,6 @@ class ProblemModel:
             evaluation=self.report,
             colors=colors,
             report_extra={"command": command},
+            overwrite=overwrite,
         )
         return list(written.values())

@@ -1,0 +1,109 @@
+"""Checks the app makes before it writes or runs: export folders, the problem's sizes."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PySide6.QtWidgets import QMessageBox
+
+from spfc_core.pipeline import MatchResult, PartResult
+from spfc_gui._qt.main_window import MainWindow
+from spfc_gui._qt.params import SETTINGS_ENV
+from spfc_gui.components import ProblemModel
+
+from .meshgen import icosphere
+
+pytestmark = pytest.mark.timeout(180)
+
+
+@pytest.fixture(autouse=True)
+def _private_settings(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv(SETTINGS_ENV, str(tmp_path / "settings.ini"))
+
+
+@pytest.fixture
+def dialogs(monkeypatch: pytest.MonkeyPatch) -> dict[str, list]:
+    """Record QMessageBox.critical / question calls; ``answer`` is what question returns."""
+    seen: dict[str, list] = {"critical": [], "question": [], "answer": [None]}
+
+    def critical(parent, title, text, *args, **kwargs):
+        seen["critical"].append((title, text))
+        return QMessageBox.StandardButton.Ok
+
+    def question(parent, title, text, *args, **kwargs):
+        seen["question"].append((title, text))
+        return seen["answer"][0]
+
+    monkeypatch.setattr(QMessageBox, "critical", staticmethod(critical))
+    monkeypatch.setattr(QMessageBox, "question", staticmethod(question))
+    return seen
+
+
+def _cap_problem():
+    full = icosphere(2)
+    part, _ = full.submesh(full.vertices[:, 2] > 0.3)
+    return full, part
+
+
+def _result(full, part) -> MatchResult:
+    n = full.n_vertices
+    p2p = np.arange(part.n_vertices, dtype=np.int64)
+    res = PartResult(
+        name=part.name,
+        p2p=p2p,
+        p2p_solver=p2p,
+        eta=np.zeros(n, np.float32),
+        C=np.eye(2),
+        Q=np.eye(2),
+        r=2,
+    )
+    return MatchResult(parts=[res], eta_null=np.ones(n, np.float32), labels=np.zeros(n, np.int64))
+
+
+def _window(qtbot, full, parts) -> MainWindow:
+    model = ProblemModel()
+    model.set_problem(full, parts)
+    window = MainWindow(model)
+    qtbot.addWidget(window)
+    return window
+
+
+def test_export_asks_before_replacing_an_earlier_run(qtbot, tmp_path, dialogs) -> None:
+    full, part = _cap_problem()
+    window = _window(qtbot, full, [part])
+    window.model.set_result(_result(full, part))
+    out = tmp_path / "run"
+    assert window.export_correspondences(out)
+    assert dialogs["question"] == []  # a new folder: no question
+    first = {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
+
+    dialogs["answer"][0] = QMessageBox.StandardButton.No
+    assert window.export_correspondences(out) is None
+    assert len(dialogs["question"]) == 1 and "earlier" in dialogs["question"][0][0].lower()
+    assert {p.name: p.stat().st_mtime_ns for p in out.iterdir()} == first  # left as it was
+    assert dialogs["critical"] == []
+
+    dialogs["answer"][0] = QMessageBox.StandardButton.Yes
+    written = window.export_correspondences(out)
+    assert written and len(dialogs["question"]) == 2
+    assert {p.name for p in out.iterdir()} == set(first)
+    assert dialogs["critical"] == []
+
+
+def test_export_refuses_a_folder_with_other_files(qtbot, tmp_path, dialogs) -> None:
+    full, part = _cap_problem()
+    window = _window(qtbot, full, [part])
+    window.model.set_result(_result(full, part))
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "notes.txt").write_text("keep me")
+    dialogs["answer"][0] = QMessageBox.StandardButton.Yes
+    assert window.export_correspondences(out) is None
+    assert dialogs["question"] == []  # never offered: replacing would delete notes.txt
+    assert len(dialogs["critical"]) == 1
+    title, text = dialogs["critical"][0]
+    assert title == "Export failed" and "notes.txt" in text
+    assert [p.name for p in out.iterdir()] == ["notes.txt"]
+    assert (out / "notes.txt").read_text() == "keep me"
