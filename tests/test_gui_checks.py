@@ -107,3 +107,29 @@ def test_export_refuses_a_folder_with_other_files(qtbot, tmp_path, dialogs) -> N
     assert title == "Export failed" and "notes.txt" in text
     assert [p.name for p in out.iterdir()] == ["notes.txt"]
     assert (out / "notes.txt").read_text() == "keep me"
+
+
+def test_a_closed_part_is_refused_before_the_child_starts(qtbot, dialogs, monkeypatch) -> None:
+    full = icosphere(2)
+    window = _window(qtbot, full, [full])  # the full sphere itself as its part: closed
+    starts: list = []
+    monkeypatch.setattr(window.runner, "start", lambda *a, **k: starts.append(a))
+    assert not window.start_match()
+    assert starts == [] and not window.is_running
+    assert len(dialogs["critical"]) == 1
+    title, text = dialogs["critical"][0]
+    assert title == "Cannot match" and "closed" in text.lower()
+    assert window.match_button.isEnabled()
+
+
+def test_too_few_vertices_for_k_is_refused_with_the_panel_config(qtbot, dialogs, monkeypatch):
+    full, part = _cap_problem()
+    window = _window(qtbot, full, [part])
+    starts: list = []
+    monkeypatch.setattr(window.runner, "start", lambda *a, **k: starts.append(a))
+    config = window.params.config()
+    config.solver.k = part.n_vertices + 5  # more eigenpairs than the part has vertices
+    monkeypatch.setattr(window.params, "config", lambda: config)
+    assert not window.start_match()
+    assert starts == []
+    assert len(dialogs["critical"]) == 1 and "too few for k" in dialogs["critical"][0][1]

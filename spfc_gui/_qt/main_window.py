@@ -414,9 +414,9 @@ class MainWindow(QMainWindow):
         if full is None or not parts:
             self.show_error("Cannot match", "load a full shape and at least one part first")
             return False
-        try:
-            check_problem(full, parts)
+        try:  # sizes (k vs vertices) and boundaries (a closed part) before the child starts
             config = self.params.config()
+            check_problem(full, parts, config)
         except InputError as exc:
             self.show_error("Cannot match", str(exc))
             return False
