@@ -446,3 +446,22 @@ def test_inspection_rows_show_pooled_and_mean_over_parts() -> None:
     assert np.isnan(pooled.iou) and mean.iou == pytest.approx(0.6)
     assert pooled_summary(evaluation)["n_points"] == 10
     assert inspection_rows(["a"], [None]) == []
+
+
+def test_inspection_rows_are_the_core_summaries() -> None:
+    """The table shows spfc_core.evaluate.summarize_parts' numbers (as report.json / CLI)."""
+    from spfc_core.evaluate import summarize_parts
+
+    errs = [np.array([0.01, np.inf, 0.3]), np.array([0.02, 0.06, np.nan, 0.0])]
+    ious = [0.5, 0.9]
+    evaluation = [_evaluation(e, iou) for e, iou in zip(errs, ious, strict=True)]
+    core = summarize_parts(errs, ious)
+    rows = inspection_rows(["a", "b"], evaluation)
+    keys = ("mean_geodesic_error", "frac_below_0.05", "frac_below_0.075")
+    for row, part in zip(rows[:2], core["parts"], strict=True):
+        assert row.values == pytest.approx((part["iou"], *(part[k] for k in keys)))
+    assert rows[2].values[1:] == pytest.approx(tuple(core["pooled"][k] for k in keys))
+    mean = core["mean_over_parts"]
+    assert rows[3].values == pytest.approx((mean["iou"], *(mean[k] for k in keys)))
+    with pytest.raises(ValueError, match="2 part names for 1"):
+        inspection_rows(["a", "b"], evaluation[:1])

@@ -7,6 +7,8 @@ The two summaries answer different questions and are labelled as such:
   holds under ``evaluation.all``.
 * **mean over parts**: the plain mean of the per-part values, each part weighing the same.
 
+Both come from :func:`spfc_core.evaluate.summarize_parts`, as in the CLI and ``report.json``.
+
 No Qt: the table widget only formats these rows.
 """
 
@@ -17,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from spfc_core.evaluate import summarize_errors
+from spfc_core.evaluate import summarize_parts
 
 POOLED_LABEL = "all points (pooled)"
 MEAN_LABEL = "mean over parts"
@@ -56,21 +58,29 @@ class InspectionRow:
         return (self.iou, self.mean_error, self.frac_below_005, self.frac_below_0075)
 
 
-def pooled_summary(evaluation: Sequence) -> dict:
-    """:func:`spfc_core.evaluate.summarize_errors` of every evaluated point of every part.
+def part_summaries(evaluation: Sequence) -> dict:
+    """:func:`spfc_core.evaluate.summarize_parts` of an evaluation (both mean definitions).
 
     Parameters
     ----------
     evaluation : list of PartEvaluation or None
         ``None`` for parts without ground truth (skipped).
     """
-    errors = [np.asarray(e.errors, dtype=np.float64) for e in evaluation if e is not None]
-    return summarize_errors(np.concatenate(errors) if errors else np.zeros(0))
+    errors = [None if e is None else np.asarray(e.errors, dtype=np.float64) for e in evaluation]
+    ious = [None if e is None else float(e.iou) for e in evaluation]
+    return summarize_parts(errors, ious)
+
+
+def pooled_summary(evaluation: Sequence) -> dict:
+    """Summary of every evaluated point of every part (``summarize_parts(...)["pooled"]``)."""
+    return part_summaries(evaluation)["pooled"]
 
 
 def inspection_rows(names: Sequence[str], evaluation: Sequence) -> list[InspectionRow]:
     """The rows of the inspection table: evaluated parts in order, then the pooled row and
     the mean over parts (no summary rows when no part is evaluated).
+
+    The numbers are :func:`spfc_core.evaluate.summarize_parts`', as in ``report.json``.
 
     Parameters
     ----------
@@ -79,43 +89,30 @@ def inspection_rows(names: Sequence[str], evaluation: Sequence) -> list[Inspecti
     evaluation : list of PartEvaluation or None
         One entry per part (``None`` = no ground truth).
     """
-    rows = []
-    for name, ev in zip(names, evaluation, strict=True):
-        if ev is None:
-            continue
-        s = ev.summary
-        rows.append(
-            InspectionRow(
-                name,
-                "part",
-                float(ev.iou),
-                float(s["mean_geodesic_error"]),
-                float(s["frac_below_0.05"]),
-                float(s["frac_below_0.075"]),
-            )
-        )
+    if len(names) != len(evaluation):
+        raise ValueError(f"{len(names)} part names for {len(evaluation)} evaluations")
+    summary = part_summaries(evaluation)
+    rows = [
+        _row(name, "part", s)
+        for name, s in zip(names, summary["parts"], strict=True)
+        if s is not None
+    ]
     if not rows:
         return []
-    pooled = pooled_summary(evaluation)
-    means = _nanmean_columns([r.values for r in rows])
+    pooled = dict(summary["pooled"], iou=float("nan"))  # IoU belongs to a region, not points
     return [
         *rows,
-        InspectionRow(
-            POOLED_LABEL,
-            "pooled",
-            float("nan"),
-            pooled["mean_geodesic_error"],
-            pooled["frac_below_0.05"],
-            pooled["frac_below_0.075"],
-        ),
-        InspectionRow(MEAN_LABEL, "mean", *means),
+        _row(POOLED_LABEL, "pooled", pooled),
+        _row(MEAN_LABEL, "mean", summary["mean_over_parts"]),
     ]
 
 
-def _nanmean_columns(values: list[tuple[float, ...]]) -> tuple[float, ...]:
-    """Column means ignoring ``nan`` (``nan`` for a column that is all ``nan``)."""
-    a = np.asarray(values, dtype=np.float64)
-    ok = ~np.isnan(a)
-    sums = np.where(ok, a, 0.0).sum(axis=0)
-    counts = ok.sum(axis=0)
-    return tuple(float(s / c) if c else float("nan") for s, c in zip(sums, counts, strict=True))
+def _row(label: str, kind: str, s: dict) -> InspectionRow:
+    return InspectionRow(
+        label,
+        kind,
+        float(s["iou"]),
+        float(s["mean_geodesic_error"]),
+        float(s["frac_below_0.05"]),
+        float(s["frac_below_0.075"]),
+    )
