@@ -133,3 +133,32 @@ def test_too_few_vertices_for_k_is_refused_with_the_panel_config(qtbot, dialogs,
     assert not window.start_match()
     assert starts == []
     assert len(dialogs["critical"]) == 1 and "too few for k" in dialogs["critical"][0][1]
+
+
+def test_a_low_confidence_part_is_shown_as_a_warning(qtbot) -> None:
+    from spfc_gui._qt.inspection import COLUMNS, FLAG_BACKGROUND
+
+    full = icosphere(2)
+    caps = [full.submesh(full.vertices[:, 2] > 0.3)[0], full.submesh(full.vertices[:, 2] < -0.3)[0]]
+    window = _window(qtbot, full, caps)
+    result = _result(full, caps[0])
+    result.parts.append(_result(full, caps[1]).parts[0])
+    for part, (conf, signals) in zip(
+        result.parts,
+        [(0.22, {"descriptor": 0.8, "orientation": 0.1}), (0.9, {"descriptor": 0.9})],
+        strict=True,
+    ):
+        object.__setattr__(part, "confidence", conf)
+        object.__setattr__(part, "confidence_signals", signals)
+    window.model.set_result(result)  # no ground truth: the table shows the confidences
+    table = window.iou_table
+    conf_col = COLUMNS.index("Conf.")
+    assert table.rowCount() == 2 and window.inspection_dock.isEnabled()
+    assert table.cell_text(0, conf_col) == "0.220" and table.cell_text(1, conf_col) == "0.900"
+    warn = table.item(0, 0)
+    assert warn.background().color().name() == FLAG_BACKGROUND
+    assert "weakest signal orientation" in warn.toolTip()
+    assert "mirrored" in table.item(0, conf_col).toolTip()
+    ok = table.item(1, 0)
+    assert ok.background().color().name() != FLAG_BACKGROUND
+    assert "no warning" in ok.toolTip()

@@ -465,3 +465,43 @@ def test_inspection_rows_are_the_core_summaries() -> None:
     assert rows[3].values == pytest.approx((mean["iou"], *(mean[k] for k in keys)))
     with pytest.raises(ValueError, match="2 part names for 1"):
         inspection_rows(["a", "b"], evaluation[:1])
+
+
+def _confident(part_result, confidence: float, signals: dict[str, float]):
+    """``part_result`` with a confidence, as the core's confidence step leaves it."""
+    object.__setattr__(part_result, "confidence", confidence)
+    object.__setattr__(part_result, "confidence_signals", signals)
+    return part_result
+
+
+def test_confidence_rows_flag_a_low_part_and_say_why() -> None:
+    from spfc_gui.components.inspection import SIGNAL_SENTENCES, confidence_cell, flag_threshold
+
+    full, parts = _problem()
+    result = _result(full, parts, [np.zeros(p.n_vertices) for p in parts])
+    low = {"descriptor": 0.9, "coverage": 0.2, "orientation": 0.7}
+    _confident(result.parts[0], 0.31, low)
+    _confident(result.parts[1], 0.93, {"descriptor": 0.95, "coverage": 0.9})
+    assert flag_threshold() == pytest.approx(0.5)
+    value, flagged, tip = confidence_cell(result.parts[0])
+    assert value == pytest.approx(0.31) and flagged
+    assert tip.startswith("Low confidence (0.31 < 0.5): weakest signal coverage (0.20)")
+    assert SIGNAL_SENTENCES["coverage"] in tip
+    value, flagged, tip = confidence_cell(result.parts[1])
+    assert not flagged and tip == "Confidence 0.93 (≥ 0.5: no warning)"
+
+    evaluation = [_evaluation(np.array([0.01, 0.02]), 0.9), None]
+    rows = inspection_rows(["a", "b"], evaluation, result)
+    # part b has no ground truth but a confidence: its row shows that alone
+    assert [r.label for r in rows] == ["a", "b", POOLED_LABEL, MEAN_LABEL]
+    assert rows[0].flagged and not rows[1].flagged
+    assert rows[0].confidence == pytest.approx(0.31) and np.isnan(rows[1].mean_error)
+    assert "coverage" in rows[0].tooltip
+    assert np.isnan(rows[2].confidence) and not rows[2].flagged  # summaries: no confidence
+    # no ground truth at all: the confidence rows alone, no summaries
+    rows = inspection_rows(["a", "b"], [None, None], result)
+    assert [r.kind for r in rows] == ["part", "part"]
+    # a result without confidences (older core, or not computed): as before
+    plain = _result(full, parts, [np.zeros(p.n_vertices) for p in parts])
+    assert inspection_rows(["a", "b"], [None, None], plain) == []
+    assert confidence_cell(plain.parts[0]) == (pytest.approx(np.nan, nan_ok=True), False, "")

@@ -11,7 +11,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from PySide6.QtCore import QSize, Qt, QTimer, Signal
-from PySide6.QtGui import QImage, QPainter
+from PySide6.QtGui import QBrush, QColor, QImage, QPainter
 from PySide6.QtWidgets import (
     QHeaderView,
     QSizePolicy,
@@ -25,7 +25,11 @@ from ..components.inspection import MEAN_LABEL, InspectionRow
 
 log = logging.getLogger(__name__)
 
-COLUMNS = ("Part", "IoU", "Mean err.", "≤ 0.05", "≤ 0.075")
+COLUMNS = ("Part", "IoU", "Mean err.", "≤ 0.05", "≤ 0.075", "Conf.")
+
+FLAG_BACKGROUND = "#f2b84b"
+"""Background of a flagged part's row (its confidence is below the threshold)."""
+FLAG_FOREGROUND = "#1a1a1a"
 
 SUMMARY_TEXT = {"pooled": "all points\n(pooled)", "mean": "mean over\nparts"}
 """The summary rows' labels as shown: on two lines, so that the narrow dock keeps the numbers."""
@@ -49,8 +53,10 @@ def _fmt(x: float, pct: bool = False) -> str:
 
 
 class IouTable(QTableWidget):
-    """One row per evaluated part (IoU, mean geodesic error, fractions below 0.05 and 0.075),
-    then the pooled row and the mean over parts (:func:`~spfc_gui.components.inspection_rows`).
+    """One row per evaluated part (IoU, mean geodesic error, fractions below 0.05 and 0.075,
+    confidence), then the pooled row and the mean over parts
+    (:func:`~spfc_gui.components.inspection_rows`). A flagged part's row is painted in
+    :data:`FLAG_BACKGROUND`, its tooltip saying why.
 
     Parameters
     ----------
@@ -76,7 +82,14 @@ class IouTable(QTableWidget):
         for r, row in enumerate(self.rows):
             v = row.values
             label = SUMMARY_TEXT.get(row.kind, row.label)
-            texts = (label, _fmt(v[0]), _fmt(v[1]), _fmt(v[2], True), _fmt(v[3], True))
+            texts = (
+                label,
+                _fmt(v[0]),
+                _fmt(v[1]),
+                _fmt(v[2], True),
+                _fmt(v[3], True),
+                _fmt(row.confidence),
+            )
             for c, text in enumerate(texts):
                 item = QTableWidgetItem(text)
                 if row.kind != "part":
@@ -84,6 +97,11 @@ class IouTable(QTableWidget):
                     font.setItalic(True)
                     item.setFont(font)
                     item.setToolTip(SUMMARY_TOOLTIPS[row.kind])
+                elif row.tooltip:
+                    item.setToolTip(row.tooltip)
+                if row.flagged:
+                    item.setBackground(QBrush(QColor(FLAG_BACKGROUND)))
+                    item.setForeground(QBrush(QColor(FLAG_FOREGROUND)))
                 self.setItem(r, c, item)
 
     def cell_text(self, row: int, col: int) -> str:

@@ -237,11 +237,12 @@ class MainWindow(QMainWindow):
     def _update_inspection(self) -> None:
         """IoU table, curves and the inspection modes, when ground truth is loaded."""
         has_gt = self.model.has_ground_truth
-        self.inspection_dock.setEnabled(has_gt)
+        self.inspection.show_problem(self.model)
+        # without GT the table may still list the parts' confidences (tooltips need it enabled)
+        self.inspection_dock.setEnabled(has_gt or self.iou_table.rowCount() > 0)
         self.inspection_dock.setWindowTitle(
             "Inspection" + ("" if has_gt else ": load ground truth to compare")
         )
-        self.inspection.show_problem(self.model)
 
     def _on_display_changed(self, name: str) -> None:
         """Draw what the display model now asks for (the bar's controls follow it alone)."""

@@ -133,9 +133,11 @@ class InspectionPanel(QWidget):
         names = problem.part_names
         if problem.is_evaluated:
             evaluation = problem.evaluation
-            self.iou_table.set_rows(inspection_rows(names, evaluation))
+            self.iou_table.set_rows(inspection_rows(names, evaluation, problem.result))
             curves = [None if e is None else np.asarray(e.summary["curve"]) for e in evaluation]
             self.error_curve.set_curves(problem.thresholds, names, curves)
-        else:
-            self.iou_table.set_rows([])
+        else:  # without ground truth a result still shows each part's confidence
+            no_gt = [None] * len(names)
+            rows = inspection_rows(names, no_gt, problem.result) if problem.result else []
+            self.iou_table.set_rows(rows)
             self.error_curve.set_curves(np.zeros(0), [], [])

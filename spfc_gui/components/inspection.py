@@ -9,6 +9,9 @@ The two summaries answer different questions and are labelled as such:
 
 Both come from :func:`spfc_core.evaluate.summarize_parts`, as in the CLI and ``report.json``.
 
+Each part row also carries the part's **confidence** (:mod:`spfc_core.confidence`, computed
+without ground truth), whether it is flagged and the tooltip that says why.
+
 No Qt: the table widget only formats these rows.
 """
 
@@ -16,6 +19,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -23,6 +27,19 @@ from spfc_core.evaluate import summarize_parts
 
 POOLED_LABEL = "all points (pooled)"
 MEAN_LABEL = "mean over parts"
+
+DEFAULT_FLAG_THRESHOLD = 0.5
+"""``spfc_core.confidence.FLAG_THRESHOLD`` where that module is not there yet."""
+
+SIGNAL_SENTENCES = {
+    "descriptor": "matched descriptors agree hardly better than random pairs",
+    "spectral": "the localised region's shape or size does not match the part's (spectrum)",
+    "coverage": "the map folds or collapses (it reaches little of its region)",
+    "orientation": "the map is mirrored or partly reversed",
+    "neighbours": "the part maps into a neighbour's region or the null segment",
+    "continuity": "the map tears (neighbouring vertices land far apart)",
+}
+"""What a low score of each confidence signal means, for the warning's tooltip."""
 
 
 @dataclass(frozen=True)
@@ -43,6 +60,12 @@ class InspectionRow:
         :data:`spfc_core.evaluate.UNMATCHED_ERROR`).
     frac_below_005, frac_below_0075 : float
         Fraction of points with error ≤ 0.05 and ≤ 0.075.
+    confidence : float
+        The part's confidence in [0, 1] (``nan``: not computed, and in the summary rows).
+    flagged : bool
+        Confidence below the threshold: the table paints the row as a warning.
+    tooltip : str
+        Why (or why not) the part is flagged; empty without a confidence.
     """
 
     label: str
@@ -51,11 +74,59 @@ class InspectionRow:
     mean_error: float
     frac_below_005: float
     frac_below_0075: float
+    confidence: float = float("nan")
+    flagged: bool = False
+    tooltip: str = ""
 
     @property
     def values(self) -> tuple[float, float, float, float]:
         """``(iou, mean_error, frac_below_005, frac_below_0075)``."""
         return (self.iou, self.mean_error, self.frac_below_005, self.frac_below_0075)
+
+
+def flag_threshold() -> float:
+    """Confidence below which a part is flagged (``spfc_core.confidence.FLAG_THRESHOLD``)."""
+    try:
+        from spfc_core.confidence import FLAG_THRESHOLD
+    except ImportError:  # a core without the confidence module
+        return DEFAULT_FLAG_THRESHOLD
+    return float(FLAG_THRESHOLD)
+
+
+def weakest_signal(signals: dict[str, float]) -> str | None:
+    """Name of the lowest-scoring signal (``spfc_core.confidence.weakest_signal``)."""
+    try:
+        from spfc_core.confidence import weakest_signal as core_weakest
+    except ImportError:
+        finite = {k: v for k, v in signals.items() if np.isfinite(v)}
+        return min(finite, key=finite.get) if finite else None
+    return core_weakest(signals)
+
+
+def confidence_cell(part_result: Any) -> tuple[float, bool, str]:
+    """``(confidence, flagged, tooltip)`` of one ``PartResult`` (``nan`` when not computed).
+
+    The tooltip of a flagged part names its weakest signal and says in one sentence what that
+    signal saw, e.g. "Low confidence (0.41 < 0.5): weakest signal coverage: the map folds...".
+    """
+    value = float(getattr(part_result, "confidence", float("nan")))
+    if not np.isfinite(value):
+        return float("nan"), False, ""
+    threshold = flag_threshold()
+    flagged = getattr(part_result, "flagged", None)
+    flagged = bool(value < threshold if flagged is None else flagged)
+    if not flagged:
+        return value, False, f"Confidence {value:.2f} (≥ {threshold:g}: no warning)"
+    signals = dict(getattr(part_result, "confidence_signals", None) or {})
+    weakest = weakest_signal(signals) if signals else None
+    text = f"Low confidence ({value:.2f} < {threshold:g}): check this part"
+    if weakest is not None:
+        why = SIGNAL_SENTENCES.get(weakest, "this signal scored lowest")
+        text = (
+            f"Low confidence ({value:.2f} < {threshold:g}): weakest signal {weakest} "
+            f"({signals[weakest]:.2f}): {why}"
+        )
+    return value, True, text
 
 
 def part_summaries(evaluation: Sequence) -> dict:
@@ -76,11 +147,15 @@ def pooled_summary(evaluation: Sequence) -> dict:
     return part_summaries(evaluation)["pooled"]
 
 
-def inspection_rows(names: Sequence[str], evaluation: Sequence) -> list[InspectionRow]:
-    """The rows of the inspection table: evaluated parts in order, then the pooled row and
-    the mean over parts (no summary rows when no part is evaluated).
+def inspection_rows(
+    names: Sequence[str], evaluation: Sequence, result: Any = None
+) -> list[InspectionRow]:
+    """The rows of the inspection table: parts in order, then the pooled row and the mean over
+    parts (no summary rows when no part is evaluated).
 
-    The numbers are :func:`spfc_core.evaluate.summarize_parts`', as in ``report.json``.
+    The numbers are :func:`spfc_core.evaluate.summarize_parts`', as in ``report.json``. With
+    ``result``, part rows carry the confidence (:func:`confidence_cell`), and a part without
+    ground truth but with a confidence gets a row too (its error columns ``nan``).
 
     Parameters
     ----------
@@ -88,17 +163,24 @@ def inspection_rows(names: Sequence[str], evaluation: Sequence) -> list[Inspecti
         Part names.
     evaluation : list of PartEvaluation or None
         One entry per part (``None`` = no ground truth).
+    result : MatchResult, optional
+        The run's result (``result.parts[i]`` is part i's ``PartResult``).
     """
     if len(names) != len(evaluation):
         raise ValueError(f"{len(names)} part names for {len(evaluation)} evaluations")
     summary = part_summaries(evaluation)
-    rows = [
-        _row(name, "part", s)
-        for name, s in zip(names, summary["parts"], strict=True)
-        if s is not None
-    ]
-    if not rows:
-        return []
+    part_results = list(getattr(result, "parts", None) or [])
+    rows = []
+    for i, (name, s) in enumerate(zip(names, summary["parts"], strict=True)):
+        cell = confidence_cell(part_results[i]) if i < len(part_results) else (np.nan, False, "")
+        if s is None and not np.isfinite(cell[0]):
+            continue
+        s = s or dict.fromkeys(
+            ("iou", "mean_geodesic_error", "frac_below_0.05", "frac_below_0.075"), np.nan
+        )
+        rows.append(_row(name, "part", s, *cell))
+    if not any(s is not None for s in summary["parts"]):
+        return rows
     pooled = dict(summary["pooled"], iou=float("nan"))  # IoU belongs to a region, not points
     return [
         *rows,
@@ -107,7 +189,14 @@ def inspection_rows(names: Sequence[str], evaluation: Sequence) -> list[Inspecti
     ]
 
 
-def _row(label: str, kind: str, s: dict) -> InspectionRow:
+def _row(
+    label: str,
+    kind: str,
+    s: dict,
+    confidence: float = float("nan"),
+    flagged: bool = False,
+    tooltip: str = "",
+) -> InspectionRow:
     return InspectionRow(
         label,
         kind,
@@ -115,4 +204,7 @@ def _row(label: str, kind: str, s: dict) -> InspectionRow:
         float(s["mean_geodesic_error"]),
         float(s["frac_below_0.05"]),
         float(s["frac_below_0.075"]),
+        float(confidence),
+        bool(flagged),
+        tooltip,
     )
