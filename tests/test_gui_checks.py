@@ -154,7 +154,7 @@ def test_a_low_confidence_part_is_shown_as_a_warning(qtbot) -> None:
     table = window.iou_table
     conf_col = COLUMNS.index("Conf.")
     assert table.rowCount() == 2 and window.inspection_dock.isEnabled()
-    assert table.cell_text(0, conf_col) == "0.220" and table.cell_text(1, conf_col) == "0.900"
+    assert table.cell_text(0, conf_col) == "0.22" and table.cell_text(1, conf_col) == "0.90"
     warn = table.item(0, 0)
     assert warn.background().color().name() == FLAG_BACKGROUND
     assert "weakest signal orientation" in warn.toolTip()

@@ -46,10 +46,10 @@ RESIZE_DELAY_MS = 120
 """The curves are drawn again this long after the last resize."""
 
 
-def _fmt(x: float, pct: bool = False) -> str:
+def _fmt(x: float, pct: bool = False, digits: int = 3) -> str:
     if x is None or not np.isfinite(x):
         return "–"
-    return f"{100 * x:.1f} %" if pct else f"{x:.3f}"
+    return f"{100 * x:.1f}%" if pct else f"{x:.{digits}f}"
 
 
 class IouTable(QTableWidget):
@@ -88,7 +88,7 @@ class IouTable(QTableWidget):
                 _fmt(v[1]),
                 _fmt(v[2], True),
                 _fmt(v[3], True),
-                _fmt(row.confidence),
+                _fmt(row.confidence, digits=2),
             )
             for c, text in enumerate(texts):
                 item = QTableWidgetItem(text)

@@ -48,6 +48,9 @@ from .worker import STARTING_MESSAGE, RunOutput
 
 log = logging.getLogger(__name__)
 
+DOCK_WIDTH = 340
+"""Width in pixels the right-hand docks (Match, Inspection) start with."""
+
 LIVE_INTERVAL_MS = 50
 """Live η display refresh: at most 20 frames per second (fewer when frames are slow)."""
 STATUS_MS = 15_000
@@ -117,6 +120,8 @@ class MainWindow(QMainWindow):
         self.run_dock = self._dock("Match", self.run_panel)
         self.inspection = InspectionPanel(self)
         self.inspection_dock = self._dock("Inspection (ground truth)", self.inspection)
+        # room for the table's six columns and the part names
+        self.resizeDocks([self.run_dock], [DOCK_WIDTH], Qt.Orientation.Horizontal)
         self._build_display_bar()
         build_menus(self)
         self.counts_label = QLabel(self)
