@@ -48,6 +48,9 @@ from .worker import STARTING_MESSAGE, RunOutput
 
 log = logging.getLogger(__name__)
 
+DOCK_WIDTH = 340
+"""Width in pixels the right-hand docks (Match, Inspection) start with."""
+
 LIVE_INTERVAL_MS = 50
 """Live η display refresh: at most 20 frames per second (fewer when frames are slow)."""
 STATUS_MS = 15_000
@@ -117,6 +120,8 @@ class MainWindow(QMainWindow):
         self.run_dock = self._dock("Match", self.run_panel)
         self.inspection = InspectionPanel(self)
         self.inspection_dock = self._dock("Inspection (ground truth)", self.inspection)
+        # room for the table's six columns and the part names
+        self.resizeDocks([self.run_dock], [DOCK_WIDTH], Qt.Orientation.Horizontal)
         self._build_display_bar()
         build_menus(self)
         self.counts_label = QLabel(self)
@@ -237,11 +242,12 @@ class MainWindow(QMainWindow):
     def _update_inspection(self) -> None:
         """IoU table, curves and the inspection modes, when ground truth is loaded."""
         has_gt = self.model.has_ground_truth
-        self.inspection_dock.setEnabled(has_gt)
+        self.inspection.show_problem(self.model)
+        # without GT the table may still list the parts' confidences (tooltips need it enabled)
+        self.inspection_dock.setEnabled(has_gt or self.iou_table.rowCount() > 0)
         self.inspection_dock.setWindowTitle(
             "Inspection" + ("" if has_gt else ": load ground truth to compare")
         )
-        self.inspection.show_problem(self.model)
 
     def _on_display_changed(self, name: str) -> None:
         """Draw what the display model now asks for (the bar's controls follow it alone)."""
@@ -414,9 +420,9 @@ class MainWindow(QMainWindow):
         if full is None or not parts:
             self.show_error("Cannot match", "load a full shape and at least one part first")
             return False
-        try:
-            check_problem(full, parts)
+        try:  # sizes (k vs vertices) and boundaries (a closed part) before the child starts
             config = self.params.config()
+            check_problem(full, parts, config)
         except InputError as exc:
             self.show_error("Cannot match", str(exc))
             return False
@@ -665,13 +671,31 @@ class MainWindow(QMainWindow):
     # ---- export --------------------------------------------------------------------------
 
     def export_correspondences(self, outdir: str | Path) -> list[Path] | None:
-        """Write the files of ``spfc match`` into ``outdir`` (atomically); ``None`` on error."""
+        """Write the files of ``spfc match`` into ``outdir`` (atomically); ``None`` on error.
+
+        A folder holding an earlier run is replaced only after a yes to "Replace the earlier
+        run?"; a folder with other files is refused with the core's message (nothing deleted).
+        """
+        from spfc_core.export import holds_run
+
         if self.model.result is None or self.model.full is None:
             self.show_error("Nothing to export", "run Match first")
             return None
+        overwrite = holds_run(outdir)
+        if overwrite:
+            answer = QMessageBox.question(
+                self,
+                "Replace the earlier run?",
+                f"{outdir} holds an earlier spfc run. Replace that run's files with this one?",
+                QMessageBox.StandardButton.Yes | QMessageBox.StandardButton.No,
+                QMessageBox.StandardButton.No,
+            )
+            if answer != QMessageBox.StandardButton.Yes:
+                self.statusBar().showMessage(f"Export cancelled: {outdir} left as it was", 8000)
+                return None
         QApplication.setOverrideCursor(Qt.CursorShape.WaitCursor)
         try:  # export_result is atomic: a failure leaves outdir as it was
-            written = self.model.export(outdir)
+            written = self.model.export(outdir, overwrite=overwrite)
         except (SPFCError, OSError, ValueError) as exc:
             self.show_error("Export failed", f"{outdir}: {exc}")
             return None

@@ -124,8 +124,8 @@ class InspectionPanel(QWidget):
         self.legend.setWordWrap(True)
         layout = QVBoxLayout(self)
         layout.setContentsMargins(2, 2, 2, 2)
-        layout.addWidget(self.iou_table, stretch=2)
-        layout.addWidget(self.error_curve, stretch=3)
+        layout.addWidget(self.iou_table, stretch=1)  # room for the parts and two summary rows
+        layout.addWidget(self.error_curve, stretch=1)
         layout.addWidget(self.legend)
 
     def show_problem(self, problem: ProblemModel) -> None:
@@ -133,9 +133,11 @@ class InspectionPanel(QWidget):
         names = problem.part_names
         if problem.is_evaluated:
             evaluation = problem.evaluation
-            self.iou_table.set_rows(inspection_rows(names, evaluation))
+            self.iou_table.set_rows(inspection_rows(names, evaluation, problem.result))
             curves = [None if e is None else np.asarray(e.summary["curve"]) for e in evaluation]
             self.error_curve.set_curves(problem.thresholds, names, curves)
-        else:
-            self.iou_table.set_rows([])
+        else:  # without ground truth a result still shows each part's confidence
+            no_gt = [None] * len(names)
+            rows = inspection_rows(names, no_gt, problem.result) if problem.result else []
+            self.iou_table.set_rows(rows)
             self.error_curve.set_curves(np.zeros(0), [], [])
