@@ -23,13 +23,12 @@ from typing import Any
 
 import numpy as np
 
+from spfc_core.confidence import FLAG_THRESHOLD
+from spfc_core.confidence import weakest_signal as core_weakest_signal
 from spfc_core.evaluate import summarize_parts
 
 POOLED_LABEL = "all points (pooled)"
 MEAN_LABEL = "mean over parts"
-
-DEFAULT_FLAG_THRESHOLD = 0.5
-"""``spfc_core.confidence.FLAG_THRESHOLD`` where that module is not there yet."""
 
 SIGNAL_SENTENCES = {
     "descriptor": "matched descriptors agree hardly better than random pairs",
@@ -86,21 +85,12 @@ class InspectionRow:
 
 def flag_threshold() -> float:
     """Confidence below which a part is flagged (``spfc_core.confidence.FLAG_THRESHOLD``)."""
-    try:
-        from spfc_core.confidence import FLAG_THRESHOLD
-    except ImportError:  # a core without the confidence module
-        return DEFAULT_FLAG_THRESHOLD
     return float(FLAG_THRESHOLD)
 
 
 def weakest_signal(signals: dict[str, float]) -> str | None:
     """Name of the lowest-scoring signal (``spfc_core.confidence.weakest_signal``)."""
-    try:
-        from spfc_core.confidence import weakest_signal as core_weakest
-    except ImportError:
-        finite = {k: v for k, v in signals.items() if np.isfinite(v)}
-        return min(finite, key=finite.get) if finite else None
-    return core_weakest(signals)
+    return core_weakest_signal(signals)
 
 
 def confidence_cell(part_result: Any) -> tuple[float, bool, str]:
