@@ -6,10 +6,11 @@ for the variants
 
 * ``full``        the default :class:`~spfc_core.config.SolverConfig`;
 * ``no-rpart``    γ1 = 0 (no Hamiltonian part regulariser, hence no spectral proposal choice);
-* ``no-geodesic`` no geodesically consistent placement (``proposal_geodesic = False``: the
-  descriptor votes and their spectral choice alone, the previous default);
-* ``geo-blend-NN`` re-localisations mix NN % of the proposal densities (the placements'
-  map-image densities) into the map-image density (``reloc_blend_placed = NN / 100``);
+* ``geodesic``    geodesically consistent placements (``proposal_geodesic = True``, with the
+  default ``reloc_blend_placed``); ``no-geodesic`` is the default (descriptor votes and their
+  spectral choice alone);
+* ``geo-blend-NN`` placements, whose densities re-localisations mix in at NN %
+  (``reloc_blend_placed = NN / 100``);
 * ``no-select``   R_part in the z-step, one proposal setting (``proposal_select = False``);
 * ``independent`` joint = False (no partition of unity, independent region proposals);
 * ``wks``         WKS descriptors instead of SHOT;
@@ -73,8 +74,11 @@ def variant_config(name: str) -> SolverConfig:
         return dataclasses.replace(cfg, gamma1=0.0)
     if name == "no-geodesic":  # the descriptor votes and their spectral choice alone
         return dataclasses.replace(cfg, proposal_geodesic=False)
+    if name == "geodesic":  # placements first
+        return dataclasses.replace(cfg, proposal_geodesic=True)
     if name.startswith("geo-blend"):  # re-localisations mix in the placement densities
-        return dataclasses.replace(cfg, reloc_blend_placed=float(name.split("-")[-1]) / 100)
+        share = float(name.split("-")[-1]) / 100
+        return dataclasses.replace(cfg, proposal_geodesic=True, reloc_blend_placed=share)
     if name == "no-select":
         return dataclasses.replace(cfg, proposal_select=False)
     if name == "independent":  # FSPM per part with its own localisation

@@ -131,8 +131,8 @@ def test_callback_and_shapes(generated) -> None:
     assert len(state.z_starts) == len(state.energy_history) >= 1
     grid = {(k, t) for k in cfg.proposal_select_knn for t in cfg.proposal_select_heat_t}
     placed = [p is not None for p in state.proposal_placements]
-    assert len(placed) == 3
-    if all(placed):  # placed parts skip the vote multi-start (proposal_geodesic_fallback off)
+    assert len(placed) in (0, 3)  # no placements unless proposal_geodesic is on
+    if placed and all(placed):  # placed parts skip the vote multi-start (no spectral fallback)
         assert state.proposal_choice == []
     else:  # R_part on: the multi-start runs for every part
         assert len(state.proposal_choice) == 3 and set(state.proposal_choice) <= grid
