@@ -53,6 +53,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # _common, also when imported
 
 from spfc_core.config import SolverConfig  # noqa: E402
 from spfc_core.datasets import Shrec16Partial, make_multipart, shrec16_multipart  # noqa: E402

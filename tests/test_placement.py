@@ -17,7 +17,13 @@ from spfc_core.proposals import independent_masks
 from spfc_core.solver import eta_of, solve
 
 from .meshgen import grid
-from .test_solver import _cheap_config, _generated_problem, _mean_iou
+from .test_solver import _cheap_config as _solver_cheap_config
+from .test_solver import _generated_problem, _mean_iou
+
+
+def _cheap_config() -> SolverConfig:
+    """The solver tests' cheap config with the (opt-in) placements on."""
+    return dataclasses.replace(_solver_cheap_config(), proposal_geodesic=True)
 
 
 @pytest.fixture(scope="module")
