@@ -833,20 +833,14 @@ def test_child_result_equals_the_in_process_result(qapp) -> None:
 
 
 def test_spfc_error_in_the_child_reaches_failed(qapp) -> None:
-    import dataclasses
 
     full, parts, gts = _small_problem()
-    cfg = fast_test_config()
-    bad = dataclasses.replace(
-        cfg,
-        solver=dataclasses.replace(
-            cfg.solver, descriptors=dataclasses.replace(cfg.solver.descriptors, kind="bogus")
-        ),
-    )
+    bad = fast_test_config()
+    bad.solver.descriptors.kind = "bogus"  # assigned after construction: match() refuses it
     run = _Run(MatchWorker(full, parts, bad, gts))
     kind, message = run.wait()
     assert kind == "failed"
-    assert "descriptors.kind" in message and "unknown descriptor 'bogus'" in message
+    assert "descriptors.kind" in message and "'bogus'" in message
     assert run.worker.traceback is None  # an SPFCError is a message, not a bug
 
 
