@@ -159,20 +159,24 @@ def test_decimation_keeps_a_valid_mesh_and_its_boundary() -> None:
     assert to_edge.max() < 0.25 * res.mean_edge_length(reduced)
 
 
-def test_decimation_retries_when_the_collapse_leaves_holes() -> None:
+def test_decimation_retries_when_the_collapse_leaves_holes(monkeypatch) -> None:
     import fast_simplification
 
-    # midpoint subdivision puts vertices exactly on the original edges; the quadric collapse
-    # then leaves zero-area triangles, i.e. holes once they are dropped (measured: 38 faces,
-    # 9 boundary loops on a closed surface)
+    # A collapse can leave zero-area triangles, i.e. holes once they are dropped (seen on
+    # midpoint-subdivided meshes). Make the first collapse leave a hole for certain, so that the
+    # retry with another jitter / aggressiveness is what is tested.
+    real = fast_simplification.simplify
+    calls = []
+
+    def holed_first(*args, **kwargs):
+        v, f = real(*args, **kwargs)
+        calls.append(len(f))
+        return (v, f[1:]) if len(calls) == 1 else (v, f)
+
+    monkeypatch.setattr(fast_simplification, "simplify", holed_first)
     big = _subdivided(_blob())
-    target = round(big.n_faces * WORKING / big.n_vertices)
-    v, f = fast_simplification.simplify(big.vertices.copy(), big.faces.copy(), target_count=target)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", MeshWarning)
-        raw = Shape.from_arrays(v, f, warn_topology=False)
-    assert res.working_mesh_problems(big, raw) != []
     reduced, problems = res.decimate(big, WORKING)
+    assert len(calls) >= 2, "the holed first collapse was accepted"
     assert reduced is not None and problems == []
     assert len(reduced.boundary_loops) == 0 and reduced.n_components == 1
     assert abs(reduced.area / big.area - 1) < 0.01
