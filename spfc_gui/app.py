@@ -8,6 +8,9 @@ Examples
     spfc-gui --demo
     spfc-gui --demo --screenshot window.png --quit     # e.g. under xvfb-run
     spfc-gui --demo --auto-match --screenshot docs/screenshot.png --quit
+    spfc-gui --demo --auto-match --save-session demo.spfc --quit
+    spfc-gui demo.spfc                                  # the saved match, nothing re-run
+    spfc-gui demo.spfc --screenshot window.png --quit
 """
 
 from __future__ import annotations
@@ -20,6 +23,8 @@ import time
 from pathlib import Path
 
 from spfc_core import InputError, MeshError
+
+from .files import is_session
 
 EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
 EXIT_INTERRUPTED = 130
@@ -87,7 +92,9 @@ def build_parser() -> argparse.ArgumentParser:
         prog="spfc-gui",
         description="Show a full shape and its parts (SPFC multi-part shape matching).",
     )
-    parser.add_argument("full", nargs="?", metavar="FULL", help="full shape mesh file")
+    parser.add_argument(
+        "full", nargs="?", metavar="FULL", help="full shape mesh file, or a session file (.spfc)"
+    )
     parser.add_argument("parts", nargs="*", metavar="PART", help="part mesh files")
     parser.add_argument(
         "--demo", action="store_true", help="load the bundled demo problem (with its ground truth)"
@@ -123,6 +130,19 @@ def build_parser() -> argparse.ArgumentParser:
         help="save a PNG of the window after the first render (or the match)",
     )
     parser.add_argument(
+        "--save-session",
+        metavar="FILE",
+        type=Path,
+        help="save a session file (.spfc) after loading (or after --auto-match's match)",
+    )
+    parser.add_argument(
+        "--session-meshes",
+        choices=("embed", "reference"),
+        default="embed",
+        help="--save-session: embed the meshes (default) or refer to their files by path and "
+        "content hash",
+    )
+    parser.add_argument(
         "--quit",
         action="store_true",
         help="exit after showing the window (and writing --screenshot)",
@@ -138,6 +158,12 @@ def _inputs(args: argparse.Namespace, parser: argparse.ArgumentParser) -> list[P
         if not args.gt:
             args.gt = [str(g) for g in (p.with_suffix(".map") for p in parts) if g.is_file()]
         return [full, *parts]
+    args.session = None
+    if args.full and is_session(args.full):
+        if args.parts or args.gt:
+            parser.error("a session file (.spfc) is opened alone, without PART or --gt files")
+        args.session = Path(args.full)
+        return []
     if args.auto_match and not args.parts:
         parser.error("--auto-match needs a full shape and at least one part")
     return [Path(p) for p in ([args.full] if args.full else []) + args.parts]
@@ -299,9 +325,15 @@ def _run_app(app, args: argparse.Namespace, paths: list[Path], interrupt: _Inter
         window.statusBar().showMessage("; ".join(notes), 15000)
     if shapes and args.gt and not _load_gt(window, args):
         return EXIT_BAD_INPUT
-    if args.auto_match and shapes:
+    if args.session is not None and not _open_session(window, args):
+        return EXIT_BAD_INPUT
+    if args.auto_match and (shapes or window.model.is_complete):
         return _auto_match(app, window, args, interrupt)
-    code = _screenshot(window, args.screenshot) if args.screenshot else EXIT_OK
+    code = EXIT_OK
+    if args.save_session:
+        code = _save_session(window, args)
+    if args.screenshot and code == EXIT_OK:
+        code = _screenshot(window, args.screenshot)
     if args.quit or interrupt.interrupted:
         _close(app, window)
         return code
@@ -333,6 +365,34 @@ def _load_gt(window, args: argparse.Namespace) -> bool:
     return ok
 
 
+def _open_session(window, args: argparse.Namespace) -> bool:
+    """Open the session file; in ``--quit`` mode its problems are printed instead of shown."""
+    if not args.quit:
+        return window.open_session(args.session) or True  # the dialog said why; keep going
+    messages: list[str] = []
+    window.show_error = lambda title, msg: messages.append(msg)
+    window.show_info = lambda title, msg: print(f"spfc-gui: {msg}", file=sys.stderr)
+    ok = window.open_session(args.session)
+    del window.show_error, window.show_info
+    if not ok:
+        print(f"spfc-gui: {messages[0] if messages else 'cannot open session'}", file=sys.stderr)
+    return ok
+
+
+def _save_session(window, args: argparse.Namespace) -> int:
+    """``--save-session``: write the session; exit code 1 when it fails (message on stderr)."""
+    messages: list[str] = []
+    window.show_error = lambda title, msg: messages.append(msg)
+    try:
+        saved = window.save_session(args.save_session, mesh_mode=args.session_meshes)
+    finally:
+        del window.show_error
+    if saved is None:
+        print(f"spfc-gui: {messages[0] if messages else 'cannot save session'}", file=sys.stderr)
+        return EXIT_FAILURE
+    return EXIT_OK
+
+
 def _auto_match(app, window, args: argparse.Namespace, interrupt: _Interrupt) -> int:
     """Run Match, wait for its end, then screenshot (and quit); exit code 1 if it failed."""
     state = {"code": EXIT_OK}
@@ -344,7 +404,9 @@ def _auto_match(app, window, args: argparse.Namespace, interrupt: _Interrupt) ->
             state["code"] = EXIT_FAILURE
         else:
             _apply_show(window, args.show)
-            if args.screenshot:
+            if args.save_session:
+                state["code"] = _save_session(window, args)
+            if args.screenshot and state["code"] == EXIT_OK:
                 state["code"] = _screenshot(window, args.screenshot)
         if args.quit:
             app.quit()

@@ -17,6 +17,7 @@ from spfc_core.pointcloud import POINT_CLOUD_SUFFIXES
 MESH_SUFFIXES = (".off", ".ply", ".obj", ".stl", *POINT_CLOUD_SUFFIXES)
 """Suffixes of shape files: meshes and point clouds (``.xyz``, ``.pts``, ``.npy``)."""
 GT_SUFFIXES = (".map", ".baryc_gt", ".baryc_gt_sym")
+SESSION_SUFFIX = ".spfc"
 MAX_RECENT = 8
 
 
@@ -45,6 +46,10 @@ def stem(path: str | Path) -> str:
 
 def is_mesh(path: str | Path) -> bool:
     return _suffix(path) in MESH_SUFFIXES
+
+
+def is_session(path: str | Path) -> bool:
+    return Path(path).suffix.lower() == SESSION_SUFFIX
 
 
 def is_ground_truth(path: str | Path) -> bool:

@@ -363,11 +363,103 @@ class MainWindow(QMainWindow):
         """Show a modal error box (tests monkeypatch ``QMessageBox.critical``)."""
         QMessageBox.critical(self, title, message)
 
+    def show_info(self, title: str, message: str) -> None:
+        """Show a modal note (tests monkeypatch ``QMessageBox.information``)."""
+        QMessageBox.information(self, title, message)
+
+    def confirm(self, title: str, question: str) -> bool:
+        """Ask a yes/no question (default No; tests monkeypatch ``QMessageBox.question``)."""
+        answer = QMessageBox.question(
+            self,
+            title,
+            question,
+            QMessageBox.StandardButton.Yes | QMessageBox.StandardButton.No,
+            QMessageBox.StandardButton.No,
+        )
+        return answer == QMessageBox.StandardButton.Yes
+
+    # ---- sessions ------------------------------------------------------------------------
+
+    def save_session(self, path: str | Path, mesh_mode: str = "embed") -> Path | None:
+        """Save the problem, its result, evaluation and timeline as a session file.
+
+        Atomic: a failed save shows why and leaves an earlier file at ``path`` as it was.
+        Returns the path, or ``None`` when nothing was saved.
+        """
+        from ..components.session import save_session
+
+        if self.is_running:
+            self.show_error("Cannot save session", "a match is running: wait for its end")
+            return None
+        try:
+            config = self.params.config()
+        except InputError:
+            config = None  # a panel value the config refuses: the result keeps its own
+        QApplication.setOverrideCursor(Qt.CursorShape.WaitCursor)
+        try:
+            notes = save_session(self.app_model, path, config, mesh_mode=mesh_mode)
+        except (SPFCError, OSError, ValueError, TypeError) as exc:
+            self.show_error("Cannot save session", str(exc))
+            return None
+        finally:
+            QApplication.restoreOverrideCursor()
+        self.app_model.saved()
+        self._last_dir = str(Path(path).resolve().parent)
+        note = f" ({'; '.join(notes)})" if notes else ""
+        self.statusBar().showMessage(f"Saved session {path}{note}", STATUS_MS)
+        return Path(path)
+
+    def open_session(self, path: str | Path) -> bool:
+        """Open a session file and show its finished match (nothing is run again).
+
+        A damaged or hostile file, or one whose referenced mesh changed or is missing, is
+        refused with a message naming the file; the window then keeps what it showed.
+        """
+        from ..components.session import apply_session, open_session
+
+        if not self.app_model.can_change_problem() or self.is_running:
+            self.show_error("Match is running", "cancel the running match first")
+            return False
+        if self.app_model.unsaved and not self.confirm(
+            "Discard the result?", "The current result is not saved. Open the session anyway?"
+        ):
+            return False
+        QApplication.setOverrideCursor(Qt.CursorShape.WaitCursor)
+        try:
+            session = open_session(path)
+            messages = apply_session(self.app_model, session, path)
+        except (SPFCError, RuntimeError) as exc:
+            self.show_error("Cannot open session", str(exc))
+            return False
+        finally:
+            QApplication.restoreOverrideCursor()
+        if session.config is not None:
+            self.params.set_config(session.config)
+        self._last_dir = str(Path(path).resolve().parent)
+        self._show_session_run()
+        text = f"Opened session {path}" + (f": {'; '.join(messages)}" if messages else "")
+        self.statusBar().showMessage(text, STATUS_MS)
+        if messages:
+            self.show_info("Session opened", "\n".join(messages))
+        return True
+
+    def _show_session_run(self) -> None:
+        """The timeline and views of an opened session's run, at its saved position."""
+        n = len(self.history)
+        self.timeline.set_count(n, self.app_model.run.position)
+        self.timeline.set_enabled(n > 0)
+        if n:
+            self.timeline.label.setText(self.app_model.run.frame_text(self.timeline.index))
+        self._show_overlay()
+        self.render_all()
+
     # ---- drag and drop -------------------------------------------------------------------
 
     def dragEnterEvent(self, event) -> None:  # noqa: N802 (Qt name)
         paths = _local_paths(event.mimeData())
-        if paths and all(files.is_mesh(p) or files.is_ground_truth(p) for p in paths):
+        if paths and all(
+            files.is_mesh(p) or files.is_ground_truth(p) or files.is_session(p) for p in paths
+        ):
             event.acceptProposedAction()
         else:
             event.ignore()
@@ -379,7 +471,10 @@ class MainWindow(QMainWindow):
 
     def handle_dropped(self, paths: Sequence[str | Path]) -> bool:
         """Dropped files: the first mesh is the full shape if none is loaded, other meshes are
-        parts; ground-truth files are loaded after them."""
+        parts; ground-truth files are loaded after them. A session file is opened alone."""
+        sessions = [p for p in paths if files.is_session(p)]
+        if sessions:
+            return self.open_session(sessions[0])
         meshes = [p for p in paths if files.is_mesh(p)]
         gts = [p for p in paths if files.is_ground_truth(p)]
         ok = True
@@ -450,6 +545,8 @@ class MainWindow(QMainWindow):
             self.action_load_gt,
             self.action_open_demo,
             self.action_export,
+            self.action_open_session,
+            self.action_save_session,
         ):
             a.setEnabled(not running)
         self.timeline.set_enabled(not running and len(self.history) > 0)

@@ -18,6 +18,8 @@ MESH_FILTER = (
     + " ".join(f"*{suffix}" for suffix in MESH_SUFFIXES)
     + " *.gz);;All files (*)"
 )
+SESSION_FILTER = "SPFC sessions (*.spfc);;All files (*)"
+OPEN_SESSION_SHORTCUT = "Ctrl+Alt+O"
 GT_FILTER = "Ground truth (*.map *.baryc_gt *.baryc_gt_sym *.gz);;All files (*)"
 
 
@@ -38,6 +40,10 @@ def build_menus(w: MainWindow) -> None:
     w.action_add_parts = action("&Add parts…", lambda: ask_add_parts(w), "Ctrl+Shift+O")
     w.action_load_gt = action("Load &ground truth…", lambda: ask_load_gt(w), "Ctrl+G")
     w.action_open_demo = action("Open &demo", w.open_demo)
+    w.action_open_session = action(
+        "Open se&ssion…", lambda: ask_open_session(w), OPEN_SESSION_SHORTCUT
+    )
+    w.action_save_session = action("Sa&ve session…", lambda: ask_save_session(w), std.Save)
     w.recent_menu = file_menu.addMenu("&Recent problems")
     w.recent_menu.aboutToShow.connect(w._fill_recent_menu)
     w.action_export = action("&Export correspondences…", lambda: ask_export(w), "Ctrl+E")
@@ -47,6 +53,8 @@ def build_menus(w: MainWindow) -> None:
     w.action_quit = action("&Quit", w.close, std.Quit)
     loading = [w.action_open_full, w.action_add_parts, w.action_load_gt, w.action_open_demo]
     file_menu.insertActions(w.recent_menu.menuAction(), loading)
+    file_menu.addSeparator()
+    file_menu.addActions([w.action_open_session, w.action_save_session])
     file_menu.addSeparator()
     file_menu.addActions([w.action_export, w.action_save_screenshot])
     file_menu.addSeparator()
@@ -81,6 +89,26 @@ def ask_load_gt(w: MainWindow) -> None:
     )
     if paths:
         w.load_ground_truth(paths)
+
+
+def ask_open_session(w: MainWindow) -> None:
+    path, _ = QFileDialog.getOpenFileName(w, "Open session", w._last_dir, SESSION_FILTER)
+    if path:
+        w.open_session(path)
+
+
+def ask_save_session(w: MainWindow) -> None:
+    default = Path(w._last_dir) / f"{w.model.full.name if w.model.full else 'session'}.spfc"
+    path, _ = QFileDialog.getSaveFileName(w, "Save session", str(default), SESSION_FILTER)
+    if not path:
+        return
+    if not path.lower().endswith(".spfc"):
+        path += ".spfc"  # the dialog asked about the name without the suffix only
+        if Path(path).exists() and not w.confirm(
+            "Replace the session?", f"{path} exists. Replace it with this session?"
+        ):
+            return
+    w.save_session(path)
 
 
 def ask_screenshot(w: MainWindow) -> None:

@@ -233,6 +233,15 @@ class ParametersPanel(QWidget):
         else:
             editor.setValue(float(value) if p.kind == "float" else int(value))
 
+    def set_config(self, config: MatchConfig) -> None:
+        """Show ``config`` (e.g. an opened session's) and keep its other fields; its values
+        become the defaults."""
+        self._base = copy.deepcopy(config)
+        for p in PARAMS:
+            self._quiet_set(p.path, get_field(config, p.path))
+        self._save()
+        self.changed.emit()
+
     # ---- defaults and settings -----------------------------------------------------------
 
     def defaults(self) -> dict[str, object]:

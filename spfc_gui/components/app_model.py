@@ -8,6 +8,8 @@ display at all.
 
 from __future__ import annotations
 
+import numpy as np
+
 from .display_mode import DisplayModel
 from .picks import PickModel
 from .problem import ProblemModel
@@ -28,6 +30,14 @@ class AppModel:
     run : RunModel
     picks : PickModel
     display : DisplayModel
+    pins : (n, 3) int64 ndarray or None
+        Pins (part, part vertex, full vertex), kept for session files.
+    hints : (m, n_full) bool ndarray or None
+        Region hints "part i is here", kept for session files.
+    hints_null : (n_full,) bool ndarray or None
+        Region hints "no part here".
+    unsaved : bool
+        A result exists that no session file holds yet.
     """
 
     def __init__(self, problem: ProblemModel | None = None) -> None:
@@ -35,6 +45,10 @@ class AppModel:
         self.run = RunModel()
         self.picks = PickModel(self.problem)
         self.display = DisplayModel()
+        self.pins: np.ndarray | None = None
+        self.hints: np.ndarray | None = None
+        self.hints_null: np.ndarray | None = None
+        self.unsaved = False
         self.problem.full_changed.connect(self._problem_changed)
         self.problem.parts_changed.connect(self._problem_changed)
         self.problem.result_changed.connect(self._result_changed)
@@ -44,11 +58,17 @@ class AppModel:
     def _problem_changed(self, *_args) -> None:
         self.run.reset()
         self.picks.clear()
+        self.pins = self.hints = self.hints_null = None  # they index the old shapes
         if self.display.only_part is not None and self.display.only_part >= self.problem.n_parts:
             self.display.set_only_part(None)
 
     def _result_changed(self, *_args) -> None:
         self.display.set_evaluated(self.problem.is_evaluated)
+        self.unsaved = self.problem.result is not None
+
+    def saved(self) -> None:
+        """The state is in a session file now (saved or just opened)."""
+        self.unsaved = False
 
     def can_change_problem(self) -> bool:
         """False while a run is on (its result would not belong to the new problem)."""
