@@ -31,8 +31,6 @@ MAX_MEMBERS = 20_000
 MAX_NPY_HEADER = 10_000
 
 
-
-
 def to_json(obj: Any) -> Any:
     """Plain JSON values; numpy scalars/arrays converted, non-finite floats tagged."""
     if isinstance(obj, dict):
@@ -144,7 +142,8 @@ class ArchiveReader:
                 for got, want in zip(arr_shape, shape, strict=False)
             )
         ):
-            want_text = "(" + ", ".join("*" if s is None else str(s) for s in shape) + ")"
+            dims = ["*" if s is None else str(s) for s in shape]
+            want_text = "(" + ", ".join(dims) + ("," if len(dims) == 1 else "") + ")"
             self.fail(f"{what}: has shape {tuple(arr_shape)}, expected {want_text}")
         nbytes = math.prod(arr_shape) * dtype.itemsize
         if header_len + nbytes != info.file_size:
