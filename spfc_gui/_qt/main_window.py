@@ -213,6 +213,8 @@ class MainWindow(QMainWindow):
             self._on_parts_changed(list(self.model.parts))
         self._update_status()
         self._update_inspection()
+        if len(self.history) and not self.is_running:  # a model with a finished run
+            self._show_session_run(render=False)
 
     def _on_full_changed(self, shape: Shape | None) -> None:
         if shape is None:
@@ -443,15 +445,16 @@ class MainWindow(QMainWindow):
             self.show_info("Session opened", "\n".join(messages))
         return True
 
-    def _show_session_run(self) -> None:
-        """The timeline and views of an opened session's run, at its saved position."""
+    def _show_session_run(self, render: bool = True) -> None:
+        """The timeline and views of a finished run (an opened session's), at its position."""
         n = len(self.history)
         self.timeline.set_count(n, self.app_model.run.position)
         self.timeline.set_enabled(n > 0)
         if n:
             self.timeline.label.setText(self.app_model.run.frame_text(self.timeline.index))
         self._show_overlay()
-        self.render_all()
+        if render:
+            self.render_all()
 
     # ---- drag and drop -------------------------------------------------------------------
 

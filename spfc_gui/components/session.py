@@ -85,7 +85,9 @@ def save_session(
     spfc_core.InputError
         Writing failed (an earlier file at ``path`` is untouched).
     """
-    return write_session(path, session_of(app, config), mesh_mode=mesh_mode)
+    notes = write_session(path, session_of(app, config), mesh_mode=mesh_mode)
+    app.saved()
+    return notes
 
 
 def open_session(path: str | Path) -> Session:
