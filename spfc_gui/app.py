@@ -151,6 +151,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _inputs(args: argparse.Namespace, parser: argparse.ArgumentParser) -> list[Path]:
+    args.session = None
     if args.demo:
         if args.full:
             parser.error("--demo cannot be combined with FULL/PART files")
@@ -158,7 +159,6 @@ def _inputs(args: argparse.Namespace, parser: argparse.ArgumentParser) -> list[P
         if not args.gt:
             args.gt = [str(g) for g in (p.with_suffix(".map") for p in parts) if g.is_file()]
         return [full, *parts]
-    args.session = None
     if args.full and is_session(args.full):
         if args.parts or args.gt:
             parser.error("a session file (.spfc) is opened alone, without PART or --gt files")

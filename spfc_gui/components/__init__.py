@@ -14,6 +14,7 @@ module            model
 ``display_mode``  :class:`DisplayModel`: display mode, transfer, part filter, linked cameras
 ``inspection``    rows of the inspection table (per part, pooled, mean over parts)
 ``app_model``     :class:`AppModel`: all of the above for one window, kept consistent
+``session``       session files: :func:`save_session`, :func:`open_session`, :func:`apply_session`
 ================  ==========================================================================
 """
 
@@ -25,6 +26,7 @@ from .inspection import InspectionRow, inspection_rows, pooled_summary
 from .picks import Pick, PickModel, nearest_match
 from .problem import ProblemModel, load_shapes
 from .run import RunModel, progress_fraction, snapshot_label
+from .session import apply_session, open_session, save_session, session_of
 
 __all__ = [
     "OVERLAYS",
@@ -40,10 +42,14 @@ __all__ = [
     "PickModel",
     "ProblemModel",
     "RunModel",
+    "apply_session",
     "inspection_rows",
     "load_shapes",
     "nearest_match",
+    "open_session",
     "pooled_summary",
     "progress_fraction",
+    "save_session",
+    "session_of",
     "snapshot_label",
 ]
