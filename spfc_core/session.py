@@ -34,6 +34,7 @@ import datetime
 import hashlib
 import json
 import posixpath
+import warnings
 import zipfile
 import zlib
 from collections.abc import Sequence
@@ -581,11 +582,12 @@ def _read_referenced(r: ArchiveReader, key: str, entry: dict, name: str) -> Shap
             "content hash differs); the session's result belongs to the old mesh, so it is not "
             "shown: restore that file, or open the new mesh as a new problem"
         )
-    import warnings
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        shape = load_mesh(candidate)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            shape = load_mesh(candidate)
+    except InputError as exc:
+        r.fail(f"the mesh file of {name!r} cannot be read: {exc}")
     if shape_digest(shape) != digest:
         r.fail(
             f"the mesh file {candidate} of {name!r} loads differently than when the session "
