@@ -346,3 +346,20 @@ def test_cli_refuses_a_hostile_session(tmp_path) -> None:
     proc = _app(str(bad), "--quit", env=env, timeout=120)
     assert proc.returncode == 2
     assert str(bad) in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_a_problem_without_result_round_trips(tmp_path: Path) -> None:
+    app = _finished_app(tmp_path)
+    app.problem.clear_result()
+    save_session(app, tmp_path / "p.spfc", fast_test_config())
+    back = AppModel()
+    apply_session(back, read_session(tmp_path / "p.spfc"))
+    assert back.problem.result is None and len(back.run.history) == 0
+    assert back.problem.has_ground_truth and back.problem.n_parts == 2
+
+
+def test_a_dropped_session_file_is_opened(qtbot, tmp_path, dialogs) -> None:
+    save_session(_finished_app(tmp_path), tmp_path / "drop.spfc")
+    window = _window(qtbot)
+    assert window.handle_dropped([str(tmp_path / "drop.spfc")])
+    assert window.model.result is not None and window.timeline.count == 7
