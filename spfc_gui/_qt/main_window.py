@@ -34,6 +34,7 @@ from spfc_core.config import MatchConfig
 
 from .. import files, palette
 from ..components import AppModel, History, Pick, ProblemModel, load_shapes
+from . import session_actions
 from .display import Display
 from .display_bar import DisplayBar
 from .gcfreeze import freeze_long_lived_objects, is_frozen
@@ -383,78 +384,15 @@ class MainWindow(QMainWindow):
     # ---- sessions ------------------------------------------------------------------------
 
     def save_session(self, path: str | Path, mesh_mode: str = "embed") -> Path | None:
-        """Save the problem, its result, evaluation and timeline as a session file.
-
-        Atomic: a failed save shows why and leaves an earlier file at ``path`` as it was.
-        Returns the path, or ``None`` when nothing was saved.
-        """
-        from ..components.session import save_session
-
-        if self.is_running:
-            self.show_error("Cannot save session", "a match is running: wait for its end")
-            return None
-        try:
-            config = self.params.config()
-        except InputError:
-            config = None  # a panel value the config refuses: the result keeps its own
-        QApplication.setOverrideCursor(Qt.CursorShape.WaitCursor)
-        try:
-            notes = save_session(self.app_model, path, config, mesh_mode=mesh_mode)
-        except (SPFCError, OSError, ValueError, TypeError) as exc:
-            self.show_error("Cannot save session", str(exc))
-            return None
-        finally:
-            QApplication.restoreOverrideCursor()
-        self.app_model.saved()
-        self._last_dir = str(Path(path).resolve().parent)
-        note = f" ({'; '.join(notes)})" if notes else ""
-        self.statusBar().showMessage(f"Saved session {path}{note}", STATUS_MS)
-        return Path(path)
+        """Save a session file (:func:`~spfc_gui._qt.session_actions.save_session`)."""
+        return session_actions.save_session(self, path, mesh_mode)
 
     def open_session(self, path: str | Path) -> bool:
-        """Open a session file and show its finished match (nothing is run again).
-
-        A damaged or hostile file, or one whose referenced mesh changed or is missing, is
-        refused with a message naming the file; the window then keeps what it showed.
-        """
-        from ..components.session import apply_session, open_session
-
-        if not self.app_model.can_change_problem() or self.is_running:
-            self.show_error("Match is running", "cancel the running match first")
-            return False
-        if self.app_model.unsaved and not self.confirm(
-            "Discard the result?", "The current result is not saved. Open the session anyway?"
-        ):
-            return False
-        QApplication.setOverrideCursor(Qt.CursorShape.WaitCursor)
-        try:
-            session = open_session(path)
-            messages = apply_session(self.app_model, session, path)
-        except (SPFCError, RuntimeError) as exc:
-            self.show_error("Cannot open session", str(exc))
-            return False
-        finally:
-            QApplication.restoreOverrideCursor()
-        if session.config is not None:
-            self.params.set_config(session.config)
-        self._last_dir = str(Path(path).resolve().parent)
-        self._show_session_run()
-        text = f"Opened session {path}" + (f": {'; '.join(messages)}" if messages else "")
-        self.statusBar().showMessage(text, STATUS_MS)
-        if messages:
-            self.show_info("Session opened", "\n".join(messages))
-        return True
+        """Open a session file (:func:`~spfc_gui._qt.session_actions.open_session`)."""
+        return session_actions.open_session(self, path)
 
     def _show_session_run(self, render: bool = True) -> None:
-        """The timeline and views of a finished run (an opened session's), at its position."""
-        n = len(self.history)
-        self.timeline.set_count(n, self.app_model.run.position)
-        self.timeline.set_enabled(n > 0)
-        if n:
-            self.timeline.label.setText(self.app_model.run.frame_text(self.timeline.index))
-        self._show_overlay()
-        if render:
-            self.render_all()
+        session_actions.show_finished_run(self, render)
 
     # ---- drag and drop -------------------------------------------------------------------
 
