@@ -363,3 +363,28 @@ def test_a_dropped_session_file_is_opened(qtbot, tmp_path, dialogs) -> None:
     window = _window(qtbot)
     assert window.handle_dropped([str(tmp_path / "drop.spfc")])
     assert window.model.result is not None and window.timeline.count == 7
+
+
+def test_cli_save_referenced_session_then_refuse_it_when_a_mesh_changed(tmp_path) -> None:
+    full, parts, _ = _problem_files(tmp_path)
+    env = dict(os.environ, **{SETTINGS_ENV: str(tmp_path / "s.ini")})
+    target = tmp_path / "ref.spfc"
+    proc = _app(
+        str(full),
+        *map(str, parts),
+        "--save-session",
+        str(target),
+        "--session-meshes",
+        "reference",
+        "--quit",
+        env=env,
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert read_session(target).parts[1].source == str(parts[1].resolve())
+    shape = load_mesh(parts[1])
+    write_off(parts[1], shape.vertices + 0.01, shape.faces)
+    proc = _app(str(target), "--quit", env=env, timeout=120)
+    assert proc.returncode == 2
+    assert str(parts[1].resolve()) in proc.stderr and "changed" in proc.stderr
+    assert "Traceback" not in proc.stderr
