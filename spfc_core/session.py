@@ -789,9 +789,3 @@ def _read_timeline(
         seen_map += mp is not None
         frames.append(frame)
     return frames
-
-
-def describe(session: Session) -> str:
-    """One line about a session (for messages)."""
-    what = "with its result" if session.result is not None else "without a result"
-    return f"{session.full.name} + {len(session.parts)} part(s), {what}"
