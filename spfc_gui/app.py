@@ -265,6 +265,7 @@ class _Interrupt:
         QTimer.singleShot(0, self._close)  # from the event loop, not inside this handler
 
     def _close(self) -> None:
+        self.window.ask_before_discarding = False  # Ctrl-C quits without questions
         self.window.close()
         self.app.quit()
 
@@ -317,6 +318,7 @@ def _run_app(app, args: argparse.Namespace, paths: list[Path], interrupt: _Inter
     if shapes:
         model.set_problem(shapes[0], shapes[1:])
     window = MainWindow(model, base_config=config)
+    window.ask_before_discarding = not args.quit  # someone is there to answer
     interrupt.window = window
     window.show()
     _wait_exposed(window)
@@ -437,6 +439,7 @@ def _apply_show(window, mode: str | None) -> None:
 
 
 def _close(app, window) -> None:
+    window.ask_before_discarding = False
     window.close()
     window.deleteLater()
     app.processEvents()

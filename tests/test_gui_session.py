@@ -388,3 +388,18 @@ def test_cli_save_referenced_session_then_refuse_it_when_a_mesh_changed(tmp_path
     assert proc.returncode == 2
     assert str(parts[1].resolve()) in proc.stderr and "changed" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_closing_with_an_unsaved_result_asks_first(qtbot, tmp_path, dialogs) -> None:
+    window = _window(qtbot, _finished_app(tmp_path))
+    window.ask_before_discarding = True  # as spfc-gui sets it
+    dialogs["answer"][0] = QMessageBox.StandardButton.No
+    assert not window.close()
+    assert dialogs["question"][0][0] == "Quit without saving?" and window.isVisible()
+    assert window.save_session(tmp_path / "kept.spfc")
+    assert window.close()  # saved: no second question
+    assert len(dialogs["question"]) == 1
+    other = _window(qtbot, _finished_app(tmp_path))
+    other.ask_before_discarding = True
+    dialogs["answer"][0] = QMessageBox.StandardButton.Yes
+    assert other.close() and len(dialogs["question"]) == 2

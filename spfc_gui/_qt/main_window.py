@@ -106,6 +106,8 @@ class MainWindow(QMainWindow):
         self.model = self.app_model.problem
         self.settings = settings if settings is not None else make_settings()
         self._closed = False
+        # ask before a close throws an unsaved result away (spfc-gui turns it on)
+        self.ask_before_discarding = False
         self._last_dir = str(Path.cwd())
         self._connections: list[tuple] = []
         self.runner = RunController(self.app_model.run, self)
@@ -765,7 +767,22 @@ class MainWindow(QMainWindow):
             QTimer.singleShot(0, freeze_long_lived_objects)
 
     def closeEvent(self, event: QCloseEvent) -> None:  # noqa: N802 (Qt name)
-        """Cancel a run and wait for it, then close the plotters."""
+        """Cancel a run and wait for it, then close the plotters.
+
+        With :attr:`ask_before_discarding` (the ``spfc-gui`` app), an unsaved result is not
+        thrown away without a yes to "Quit without saving?".
+        """
+        if (
+            self.ask_before_discarding
+            and not self._closed
+            and self.app_model.unsaved
+            and not self.confirm(
+                "Quit without saving?",
+                "The result is not saved in a session file (File ▸ Save session…). Quit anyway?",
+            )
+        ):
+            event.ignore()
+            return
         self.close_plotters()
         super().closeEvent(event)
 
