@@ -34,6 +34,7 @@ from spfc_core.config import MatchConfig
 
 from .. import files, palette
 from ..components import AppModel, History, Pick, ProblemModel, load_shapes
+from . import session_actions
 from .display import Display
 from .display_bar import DisplayBar
 from .gcfreeze import freeze_long_lived_objects, is_frozen
@@ -105,6 +106,8 @@ class MainWindow(QMainWindow):
         self.model = self.app_model.problem
         self.settings = settings if settings is not None else make_settings()
         self._closed = False
+        # ask before a close throws an unsaved result away (spfc-gui turns it on)
+        self.ask_before_discarding = False
         self._last_dir = str(Path.cwd())
         self._connections: list[tuple] = []
         self.runner = RunController(self.app_model.run, self)
@@ -213,6 +216,8 @@ class MainWindow(QMainWindow):
             self._on_parts_changed(list(self.model.parts))
         self._update_status()
         self._update_inspection()
+        if len(self.history) and not self.is_running:  # a model with a finished run
+            self._show_session_run(render=False)
 
     def _on_full_changed(self, shape: Shape | None) -> None:
         if shape is None:
@@ -363,11 +368,41 @@ class MainWindow(QMainWindow):
         """Show a modal error box (tests monkeypatch ``QMessageBox.critical``)."""
         QMessageBox.critical(self, title, message)
 
+    def show_info(self, title: str, message: str) -> None:
+        """Show a modal note (tests monkeypatch ``QMessageBox.information``)."""
+        QMessageBox.information(self, title, message)
+
+    def confirm(self, title: str, question: str) -> bool:
+        """Ask a yes/no question (default No; tests monkeypatch ``QMessageBox.question``)."""
+        answer = QMessageBox.question(
+            self,
+            title,
+            question,
+            QMessageBox.StandardButton.Yes | QMessageBox.StandardButton.No,
+            QMessageBox.StandardButton.No,
+        )
+        return answer == QMessageBox.StandardButton.Yes
+
+    # ---- sessions ------------------------------------------------------------------------
+
+    def save_session(self, path: str | Path, mesh_mode: str = "embed") -> Path | None:
+        """Save a session file (:func:`~spfc_gui._qt.session_actions.save_session`)."""
+        return session_actions.save_session(self, path, mesh_mode)
+
+    def open_session(self, path: str | Path) -> bool:
+        """Open a session file (:func:`~spfc_gui._qt.session_actions.open_session`)."""
+        return session_actions.open_session(self, path)
+
+    def _show_session_run(self, render: bool = True) -> None:
+        session_actions.show_finished_run(self, render)
+
     # ---- drag and drop -------------------------------------------------------------------
 
     def dragEnterEvent(self, event) -> None:  # noqa: N802 (Qt name)
         paths = _local_paths(event.mimeData())
-        if paths and all(files.is_mesh(p) or files.is_ground_truth(p) for p in paths):
+        if paths and all(
+            files.is_mesh(p) or files.is_ground_truth(p) or files.is_session(p) for p in paths
+        ):
             event.acceptProposedAction()
         else:
             event.ignore()
@@ -379,7 +414,10 @@ class MainWindow(QMainWindow):
 
     def handle_dropped(self, paths: Sequence[str | Path]) -> bool:
         """Dropped files: the first mesh is the full shape if none is loaded, other meshes are
-        parts; ground-truth files are loaded after them."""
+        parts; ground-truth files are loaded after them. A session file is opened alone."""
+        sessions = [p for p in paths if files.is_session(p)]
+        if sessions:
+            return self.open_session(sessions[0])
         meshes = [p for p in paths if files.is_mesh(p)]
         gts = [p for p in paths if files.is_ground_truth(p)]
         ok = True
@@ -450,6 +488,8 @@ class MainWindow(QMainWindow):
             self.action_load_gt,
             self.action_open_demo,
             self.action_export,
+            self.action_open_session,
+            self.action_save_session,
         ):
             a.setEnabled(not running)
         self.timeline.set_enabled(not running and len(self.history) > 0)
@@ -727,7 +767,22 @@ class MainWindow(QMainWindow):
             QTimer.singleShot(0, freeze_long_lived_objects)
 
     def closeEvent(self, event: QCloseEvent) -> None:  # noqa: N802 (Qt name)
-        """Cancel a run and wait for it, then close the plotters."""
+        """Cancel a run and wait for it, then close the plotters.
+
+        With :attr:`ask_before_discarding` (the ``spfc-gui`` app), an unsaved result is not
+        thrown away without a yes to "Quit without saving?".
+        """
+        if (
+            self.ask_before_discarding
+            and not self._closed
+            and self.app_model.unsaved
+            and not self.confirm(
+                "Quit without saving?",
+                "The result is not saved in a session file (File ▸ Save session…). Quit anyway?",
+            )
+        ):
+            event.ignore()
+            return
         self.close_plotters()
         super().closeEvent(event)
 
