@@ -403,3 +403,19 @@ def test_closing_with_an_unsaved_result_asks_first(qtbot, tmp_path, dialogs) -> 
     other.ask_before_discarding = True
     dialogs["answer"][0] = QMessageBox.StandardButton.Yes
     assert other.close() and len(dialogs["question"]) == 2
+
+
+def test_loading_shapes_over_an_unsaved_result_asks_first(qtbot, tmp_path, dialogs) -> None:
+    app = _finished_app(tmp_path)
+    window = _window(qtbot, app)
+    window.ask_before_discarding = True  # as spfc-gui sets it
+    mesh = tmp_path / "other.off"
+    sphere = icosphere(2)
+    write_off(mesh, sphere.vertices, sphere.faces)
+    dialogs["answer"][0] = QMessageBox.StandardButton.No
+    assert not window.open_full(mesh)
+    assert dialogs["question"][-1][0] == "Discard the result?"
+    assert app.problem.result is not None  # kept
+    dialogs["answer"][0] = QMessageBox.StandardButton.Yes
+    assert window.open_full(mesh)
+    assert app.problem.result is None

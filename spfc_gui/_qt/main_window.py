@@ -332,6 +332,16 @@ class MainWindow(QMainWindow):
         if not self.app_model.can_change_problem():
             self.show_error("Match is running", "cancel the running match first")
             return None
+        if (
+            self.ask_before_discarding
+            and self.app_model.unsaved
+            and not self.confirm(
+                "Discard the result?",
+                "The current result is not saved in a session file (File ▸ Save session…). "
+                "Load the new shapes and discard it?",
+            )
+        ):
+            return None
         QApplication.setOverrideCursor(Qt.CursorShape.WaitCursor)
         try:
             shapes, notes = load_shapes(paths)
