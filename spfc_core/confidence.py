@@ -42,7 +42,7 @@ from .mesh import Shape
 log = logging.getLogger(__name__)
 
 #: A part whose confidence is below this is flagged ("check this part").
-FLAG_THRESHOLD = 0.5
+FLAG_THRESHOLD = 0.6
 
 #: Weights of the signals in the geometric mean (they sum to 1).
 WEIGHTS: dict[str, float] = {

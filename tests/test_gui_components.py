@@ -475,6 +475,7 @@ def _confident(part_result, confidence: float, signals: dict[str, float]):
 
 
 def test_confidence_rows_flag_a_low_part_and_say_why() -> None:
+    from spfc_core.confidence import FLAG_THRESHOLD
     from spfc_gui.components.inspection import SIGNAL_SENTENCES, confidence_cell, flag_threshold
 
     full, parts = _problem()
@@ -482,13 +483,13 @@ def test_confidence_rows_flag_a_low_part_and_say_why() -> None:
     low = {"descriptor": 0.9, "coverage": 0.2, "orientation": 0.7}
     _confident(result.parts[0], 0.31, low)
     _confident(result.parts[1], 0.93, {"descriptor": 0.95, "coverage": 0.9})
-    assert flag_threshold() == pytest.approx(0.5)
+    assert flag_threshold() == pytest.approx(FLAG_THRESHOLD) == pytest.approx(0.6)
     value, flagged, tip = confidence_cell(result.parts[0])
     assert value == pytest.approx(0.31) and flagged
-    assert tip.startswith("Low confidence (0.31 < 0.5): weakest signal coverage (0.20)")
+    assert tip.startswith("Low confidence (0.31 < 0.6): weakest signal coverage (0.20)")
     assert SIGNAL_SENTENCES["coverage"] in tip
     value, flagged, tip = confidence_cell(result.parts[1])
-    assert not flagged and tip == "Confidence 0.93 (≥ 0.5: no warning)"
+    assert not flagged and tip == "Confidence 0.93 (≥ 0.6: no warning)"
 
     evaluation = [_evaluation(np.array([0.01, 0.02]), 0.9), None]
     rows = inspection_rows(["a", "b"], evaluation, result)
