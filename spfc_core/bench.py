@@ -241,22 +241,30 @@ def _load_gt(path: str, fmt: str, full, part):
     return load_ground_truth(path, full, part)
 
 
-def _match(full, parts, config, callback=None, cancel=None):
+def _match(full, parts, config, callback=None, cancel=None, pins=None):
     """Indirection so tests can count or replace calls of the pipeline."""
     from .pipeline import match
 
-    return match(full, parts, config, callback=callback, cancel=cancel)
+    return match(full, parts, config, callback=callback, cancel=cancel, pins=pins)
 
 
-def run_problem(prob: Problem, config_dict: dict[str, Any]) -> dict[str, Any]:
-    """Load, match and evaluate one problem; return its row (see :func:`summarize_rows`)."""
+def run_problem(prob: Problem, config_dict: dict[str, Any], n_pins: int = 0) -> dict[str, Any]:
+    """Load, match and evaluate one problem; return its row (see :func:`summarize_rows`).
+
+    ``n_pins`` pins per part are placed from the ground truth (:func:`spfc_core.pins.
+    simulate_pins`, as a user would: far apart) and given to the match."""
     from .evaluate import evaluate_result
+    from .pins import simulate_pins
 
     t0 = time.perf_counter()
     lp = load_problem(prob)
     t1 = time.perf_counter()
     cfg = MatchConfig.from_dict(config_dict)
-    result = _match(lp.full, lp.parts, cfg)
+    pins = simulate_pins(lp.full, lp.parts, [g.vertex_map for g in lp.gts], n_pins)
+    if n_pins > 0:
+        result = _match(lp.full, lp.parts, cfg, pins=pins)
+    else:
+        result = _match(lp.full, lp.parts, cfg)
     t2 = time.perf_counter()
     ev = evaluate_result(
         lp.full,
@@ -303,6 +311,7 @@ def run_problem(prob: Problem, config_dict: dict[str, Any]) -> dict[str, Any]:
         "seconds_load": t1 - t0,
         "seconds_eval": t3 - t2,
         "timings": dict(result.timings),
+        "n_pins": len(pins),
     }
     if "symmetric_mean_geodesic_error" in al:
         row["symmetric_mean_geodesic_error"] = al["symmetric_mean_geodesic_error"]
@@ -331,10 +340,10 @@ def _worker_init() -> None:
         pass
 
 
-def _run_guarded(prob: Problem, config_dict: dict[str, Any]) -> dict[str, Any]:
+def _run_guarded(prob: Problem, config_dict: dict[str, Any], n_pins: int = 0) -> dict[str, Any]:
     """:func:`run_problem`, turning exceptions into a picklable failure record."""
     try:
-        return run_problem(prob, config_dict)
+        return run_problem(prob, config_dict, n_pins)
     except KeyboardInterrupt:
         raise
     except Exception as exc:  # a benchmark keeps going when one problem fails
@@ -379,6 +388,7 @@ def run_bench(
     command: str = "",
     compare: Sequence[str | Path] = (),
     progress: Callable[[str, dict[str, Any]], None] | None = None,
+    pins: int = 0,
 ) -> dict[str, Any]:
     """Run (or resume) a benchmark and write ``problems/``, ``summary.json`` and ``curve.png``.
 
@@ -399,6 +409,8 @@ def run_bench(
     progress : callable, optional
         Called as ``progress(event, row)`` with ``event`` in ``"skip"``, ``"done"``,
         ``"failed"`` after every problem.
+    pins : int
+        Pins per part placed from the ground truth (``spfc bench --pins N``; 0 = none).
 
     Returns
     -------
@@ -420,7 +432,11 @@ def run_bench(
     if not problems:
         raise InputError(spec.root, "no problems selected")
     cfg_dict = config.to_dict()
+    if pins < 0:
+        raise InputError("--pins", f"must be a number of pins per part >= 0, got {pins}")
     fingerprint = _jsonable({"spec": spec.key(), "method": method, "config": cfg_dict})
+    if pins:
+        fingerprint["pins"] = int(pins)
     pdir = out / "problems"
     try:
         pdir.mkdir(parents=True, exist_ok=True)
@@ -452,7 +468,7 @@ def run_bench(
 
     if jobs <= 1 or len(todo) <= 1:
         for prob in todo:
-            finish(_run_guarded(prob, cfg_dict))
+            finish(_run_guarded(prob, cfg_dict, pins))
     else:
         import multiprocessing as mp
 
@@ -466,7 +482,7 @@ def run_bench(
         )
         try:
             try:
-                futs = [ex.submit(_run_guarded, prob, cfg_dict) for prob in todo]
+                futs = [ex.submit(_run_guarded, prob, cfg_dict, pins) for prob in todo]
             finally:
                 for v, val in saved_env.items():
                     if val is None:
@@ -515,6 +531,7 @@ def run_bench(
         config=cfg_dict,
         versions=package_versions(),
         jobs=int(jobs),
+        pins=int(pins),
         n_failed=len(failed),
         failed=[{"name": f["name"], "error": f["error"]} for f in failed],
         problems=[{k: v for k, v in r.items() if k != "curve"} for r in ordered],

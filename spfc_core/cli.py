@@ -135,13 +135,13 @@ def _config_from_args(args: argparse.Namespace):
     return cfg
 
 
-def _run_match(full, parts, cfg, quiet: bool):
+def _run_match(full, parts, cfg, quiet: bool, pins=None):
     from .errors import Cancelled
     from .pipeline import match
 
     bar = _Progress(quiet, 1 + cfg.solver.max_outer, len(parts))
     try:
-        return match(full, parts, cfg, callback=bar)
+        return match(full, parts, cfg, callback=bar, pins=pins)
     except Cancelled:
         raise KeyboardInterrupt from None
     finally:
@@ -210,8 +210,15 @@ def _cmd_match(args: argparse.Namespace) -> int:
             )
         gts = [load_ground_truth(g, full, part) for g, part in zip(args.gt, parts, strict=True)]
     check_problem(full, parts, cfg)
+    pins = None
+    if args.pins is not None:
+        from .pins import check_pins, read_pins_csv
+
+        pins = check_pins(
+            read_pins_csv(args.pins, [p.name for p in parts]), full, parts, source=str(args.pins)
+        )
     t1 = time.perf_counter()
-    result = _run_match(full, parts, cfg, args.quiet)
+    result = _run_match(full, parts, cfg, args.quiet, pins=pins)
     t2 = time.perf_counter()
     evaluation = evaluate_result(full, parts, result, gts) if gts is not None else None
     t3 = time.perf_counter()
@@ -222,6 +229,7 @@ def _cmd_match(args: argparse.Namespace) -> int:
             "parts": [str(p) for p in args.parts],
             "gt": [str(g) for g in args.gt or []],
             "config": str(args.config) if args.config else None,
+            "pins": str(args.pins) if args.pins else None,
         },
         "timings": {"load": t1 - t0, "match": t2 - t1, "evaluate": t3 - t2},
     }
@@ -332,6 +340,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             command=shlex.join(["spfc", *(args.argv or [])]),
             compare=args.compare or (),
             progress=progress,
+            pins=args.pins,
         )
     finally:
         if bar is not None:
@@ -344,7 +353,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         f"<0.05 {_fmt(summary['frac_below_0.05'], '.1%')}, "
         f"<0.075 {_fmt(summary['frac_below_0.075'], '.1%')}, mean IoU "
         f"{_fmt(summary['mean_iou'], '.3f')}, {_fmt(summary['seconds_per_problem'], '.1f')} s"
-        "/problem"
+        "/problem" + (f", {args.pins} pins per part" if args.pins else "")
     )
     if "symmetric_mean_geodesic_error" in summary:
         line += f", symmetric error {_fmt(summary['symmetric_mean_geodesic_error'])}"
@@ -490,6 +499,17 @@ def build_parser() -> argparse.ArgumentParser:
         help="ground truth per part (.map / .baryc_gt[.gz]), in part order (default: none, "
         "no evaluation)",
     )
+    p.add_argument(
+        "--pins",
+        type=Path,
+        default=None,
+        metavar="CSV",
+        help="pins: corresponding vertices you know, a CSV with the header "
+        "part,part_vertex,full_vertex, one pin per line (part = the part's name as shown, "
+        "i.e. its file name without extension, or its 0-based index; vertices 0-based in "
+        "file order); every pinned vertex maps to its pin and the pins steer the whole match "
+        "(default: none)",
+    )
     _add_run_options(p, refine_choices)
     p.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     p.set_defaults(func=_cmd_match)
@@ -559,6 +579,15 @@ def build_parser() -> argparse.ArgumentParser:
         "--cross-subject",
         action="store_true",
         help="faust-multipart: match to scan 10((s+1) mod 10), another subject",
+    )
+    p.add_argument(
+        "--pins",
+        type=int,
+        default=0,
+        metavar="N",
+        help="simulated pins: N pins per part placed from the ground truth as a user would, "
+        "far apart (farthest-point sampling among the part's vertices with a ground truth); "
+        "summary.json records N (default: 0, no pins)",
     )
     p.add_argument("--method", choices=METHODS, default="spfc", help="method to benchmark")
     p.add_argument(

@@ -28,8 +28,9 @@ Files written into ``outdir``
     ``parameters`` (``MatchConfig.to_dict()``), ``versions``, ``timings`` (seconds per stage),
     ``parts`` (name, vertices, file) and, when ground truth is given, ``evaluation``
     (:func:`spfc_core.evaluate.evaluate_result`), and ``working_resolution`` (input and working
-    vertex counts) when the match ran on decimated meshes. Non-finite numbers are written as
-    ``null``.
+    vertex counts) when the match ran on decimated meshes, and ``pins`` (the pins the match
+    used: ``{part, part_vertex, full_vertex}``, part by name, file vertex order). Non-finite
+    numbers are written as ``null``.
 
 Output folder
 -------------
@@ -602,6 +603,9 @@ def export_result(
     }
     if getattr(result, "working_resolution", None):
         report["working_resolution"] = result.working_resolution
+    from .pins import pins_report
+
+    report["pins"] = pins_report(getattr(result, "pins", None) or [], parts)
     for key, value in (report_extra or {}).items():
         if key == "timings" and isinstance(value, dict):
             report["timings"].update(value)

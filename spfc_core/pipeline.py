@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -20,6 +20,7 @@ from threadpoolctl import threadpool_limits
 from .config import MatchConfig
 from .errors import InputError
 from .mesh import Shape
+from .pins import Pin, PinSet, check_pins
 from .progress import CancelLike, Reporter, Snapshot
 
 log = logging.getLogger(__name__)
@@ -93,6 +94,8 @@ class MatchResult:
     working_resolution : dict or None
         The working meshes' sizes when the match ran at a working resolution
         (:mod:`spfc_core.resolution`); None at input resolution.
+    pins : list of Pin
+        The pins the match used (file vertex order; :mod:`spfc_core.pins`).
     """
 
     parts: list[PartResult]
@@ -103,6 +106,7 @@ class MatchResult:
     config: MatchConfig = field(default_factory=MatchConfig)
     scale: float = 1.0
     working_resolution: dict | None = None
+    pins: list[Pin] = field(default_factory=list)
 
     @property
     def p2p(self) -> list[NDArray[np.int64]]:
@@ -210,6 +214,7 @@ def match(
     config: MatchConfig | None = None,
     callback: Callable[[Snapshot], None] | None = None,
     cancel: CancelLike = None,
+    pins: Sequence[Pin] | None = None,
 ) -> MatchResult:
     """Match parts to a full shape: solver then refinement.
 
@@ -225,6 +230,11 @@ def match(
         ``"solver"``, ``"zoomout"``, ``"done"``).
     cancel : threading.Event or callable, optional
         Checked at least every 0.2 s; raises :class:`~spfc_core.errors.Cancelled`.
+    pins : sequence of Pin (or (part, part_vertex, full_vertex)), optional
+        Corresponding vertices given by the user, in file vertex order
+        (:mod:`spfc_core.pins`): every pinned vertex maps to its pin, and the pins steer the
+        descriptors, the localisation and the refinement. Bad pins raise
+        :class:`~spfc_core.pins.PinError`.
 
     Returns
     -------
@@ -238,6 +248,8 @@ def match(
     config = config or MatchConfig()
     config.check()  # fields assigned after construction are checked before any work
     check_problem(full, parts, config)
+    pins = check_pins(pins, full, parts)
+    pin_set = PinSet.from_pins(pins, full, parts) if pins else None
     reporter = Reporter(callback, cancel)
     t0 = time.perf_counter()
     with threadpool_limits(limits=config.blas_threads, user_api="blas"):
@@ -245,7 +257,12 @@ def match(
         working = reduce_problem(full, parts, config, callback, cancel)
         inner = working.reporter if working is not None else reporter
         solve_full, solve_parts = (full, parts) if working is None else working.work_inputs
-        state = solve(solve_full, solve_parts, config.solver, inner)
+        work_pins = pin_set
+        if pin_set and working is not None:
+            work_pins = pin_set.mapped(
+                [pp.nearest_work for pp in working.part_prolongs], working.full_prolong.nearest_work
+            )
+        state = solve(solve_full, solve_parts, config.solver, inner, pins=work_pins)
         t1 = time.perf_counter()
         p2p = refine(state, config.refine, inner)
         t2 = time.perf_counter()
@@ -279,7 +296,11 @@ def match(
     if working is not None:
         with threadpool_limits(limits=config.blas_threads, user_api="blas"):
             result = working.carry_back(result, state, config, reporter)
+        if pin_set:
+            for pr, p2p in zip(result.parts, pin_set.impose(result.p2p), strict=True):
+                pr.p2p = p2p
         result.timings["total"] = time.perf_counter() - t0
+    result.pins = list(pins)
     reporter.emit(
         "done",
         outer=len(state.energy_history),

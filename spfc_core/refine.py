@@ -35,8 +35,12 @@ PartRefiner = Callable[
 
 
 def target_region(state: SolverState, i: int, rings: int) -> NDArray | None:
-    """Part i's localised region {η_i > 0.5} grown by ``rings`` rings (None when empty)."""
+    """Part i's localised region {η_i > 0.5} grown by ``rings`` rings, with its pins' full
+    vertices (None when empty)."""
     mask = state.full.grow(state.etas[i + 1] > 0.5, rings)
+    pins = getattr(state, "pins", None)
+    if pins:
+        mask[pins.targets[i]] = True
     return mask if mask.sum() >= 3 else None
 
 
@@ -140,6 +144,8 @@ def zoomout_part(method: str) -> PartRefiner:
 
         zcfg = dataclasses.replace(cfg.zoomout, method=method)
         refiner = ZoomOut(zcfg)
+        pins = getattr(state, "pins", None)
+        fixed = pins.of(i) if pins and len(pins.rows[i]) else None
         res = refiner(
             state.evecs_parts[i],
             state.parts[i].mass,
@@ -152,9 +158,15 @@ def zoomout_part(method: str) -> PartRefiner:
             callback=snapshot,
             cancel=reporter.cancelled,
             evals_part=state.evals_parts[i],
+            fixed=fixed,
         )
-        if cfg.orientation:
-            return orient_part(state, i, res.p2p, zcfg, mask, cancel=reporter.cancelled)
+        # two pins or more fix the orientation: no symmetric candidates to try
+        if cfg.orientation and (fixed is None or len(fixed[0]) < 2):
+            p2p = orient_part(state, i, res.p2p, zcfg, mask, cancel=reporter.cancelled)
+            if fixed is not None:
+                p2p = p2p.copy()
+                p2p[fixed[0]] = fixed[1]
+            return p2p
         return res.p2p
 
     return refine_part
@@ -197,4 +209,6 @@ def refine(
             "refine.method",
             f"unknown method {cfg.method!r}; expected one of " + ", ".join(STRATEGIES),
         )
-    return strategy(state, cfg, reporter or Reporter())
+    maps = strategy(state, cfg, reporter or Reporter())
+    pins = getattr(state, "pins", None)
+    return pins.impose(maps) if pins else maps

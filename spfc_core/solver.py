@@ -47,6 +47,7 @@ from .dataterm import (
 from .errors import Cancelled, InputError
 from .madmm import solve_q
 from .mesh import Shape, normalize_together
+from .pins import PinSet
 from .progress import Reporter
 
 log = logging.getLogger(__name__)
@@ -95,6 +96,8 @@ class SolverState:
     proposal_placements : list of Placement or None
         Every part's geodesically consistent placement (``SolverConfig.proposal_geodesic``;
         empty when off, ``None`` for a part without a usable placement).
+    pins : PinSet or None
+        The user's pins in these shapes' indices (:mod:`spfc_core.pins`); None without pins.
     energy_history : list of dict
     timings : dict
     """
@@ -120,6 +123,7 @@ class SolverState:
     proposal_choice: list[tuple[int, float]] = field(default_factory=list)
     descriptors: tuple[NDArray, list[NDArray]] | None = None
     proposal_placements: list = field(default_factory=list)
+    pins: PinSet | None = None
 
 
 def eta_of(z: NDArray) -> NDArray:
@@ -365,22 +369,74 @@ def _geodesic_placements(
     return out
 
 
+def _pinned_masks(
+    state: SolverState,
+    scores: NDArray,
+    reach: list[NDArray | None],
+    areas: NDArray,
+    joint: bool,
+) -> NDArray:
+    """Regions from scores where a pinned part's scores stay within its pins' reach and its
+    pinned full vertices belong to it (:mod:`spfc_core.pins`)."""
+    from .proposals import regions_from_scores
+
+    pins = state.pins
+    scores = np.array(scores, dtype=np.float64)
+    for i, mask in enumerate(reach):
+        if mask is not None:
+            scores[i] = np.where(mask, scores[i], 0.0)
+    masks = regions_from_scores(scores, areas, state.full.mass, joint=joint)
+    if pins:
+        for i, t in enumerate(pins.targets):
+            masks[:, t] = False
+            masks[i, t] = True
+    return masks
+
+
+def pinned_proposal_Z(state: SolverState, cfg: SolverConfig) -> NDArray:
+    """Initial Z with the pins: a pinned part's proposal density is that of its landmark map
+    (:meth:`spfc_core.pins.PinSet.landmark_maps`) within its pins' reach; unpinned parts keep
+    their proposal (``state.proposal_scores``) and compete for the rest."""
+    from .proposals import map_density
+
+    pins = state.pins
+    full = state.full
+    maps = pins.landmark_maps(full, state.parts)
+    reach = pins.reach_masks(full, state.parts)
+    scores = np.array(state.proposal_scores, dtype=np.float64)
+    for i, m in enumerate(maps):
+        if m is not None:
+            scores[i] = map_density(
+                full, state.parts[i], m, state.evals_full, state.evecs_full, cfg.proposal_heat_t
+            )
+    state.proposal_scores = scores
+    masks = _pinned_masks(state, scores, reach, np.array([p.area for p in state.parts]), cfg.joint)
+    return _masks_to_Z(masks, cfg.init_z)
+
+
 def relocalised_Z(state: SolverState, cfg: SolverConfig, cancel=None) -> NDArray:
     """Z from the image of the current point maps (PFM re-initialises its v-step from the
     indicator transported by the current map; this is the sharp, point-map version): every
     part's nearest-neighbour map into its current region grown by ``reloc_rings``, its
     heat-smoothed image density, then the same competitive assignment as the proposals."""
-    from .proposals import map_density, regions_from_scores
+    from .proposals import map_density
 
     full = state.full
+    pins = state.pins
+    reach = pins.reach_masks(full, state.parts) if pins else [None] * len(state.parts)
     scores = []
     for i, part in enumerate(state.parts):
         region = full.grow(state.etas[i + 1] > 0.5, cfg.reloc_rings)
+        if reach[i] is not None:
+            region &= reach[i]
+            region[pins.targets[i]] = True
         if region.sum() < 3:
             region = None
         p2p = pointmap_from_q(
             state.Q[i], state.evecs_parts[i], state.evecs_full, state.r[i], target_mask=region
         )
+        if pins:
+            p2p[pins.rows[i]] = pins.targets[i]
         if cfg.reloc_zoomout:
             p2p = _upsampled_map(state, i, p2p, region, cfg, cancel)
         scores.append(
@@ -390,15 +446,14 @@ def relocalised_Z(state: SolverState, cfg: SolverConfig, cancel=None) -> NDArray
     if state.proposal_scores is not None:
         # placed parts keep part of their placement density; the others mix in their votes
         placed = [
-            i < len(state.proposal_placements) and state.proposal_placements[i] is not None
+            (i < len(state.proposal_placements) and state.proposal_placements[i] is not None)
+            or reach[i] is not None
             for i in range(len(state.parts))
         ]
         w = np.where(placed, cfg.reloc_blend_placed, cfg.reloc_blend)[:, None]
         if np.any(w > 0):
             scores = (1.0 - w) * scores + w * state.proposal_scores
-    masks = regions_from_scores(
-        scores, np.array([p.area for p in state.parts]), full.mass, joint=cfg.joint
-    )
+    masks = _pinned_masks(state, scores, reach, np.array([p.area for p in state.parts]), cfg.joint)
     if cfg.reloc_z > 0:
         return _masks_to_soft_Z(masks, cfg.reloc_z)
     return _masks_to_Z(masks, cfg.init_z)
@@ -459,9 +514,11 @@ def _initial_Z(state: SolverState, A: list[NDArray], init: str) -> NDArray:
 
 
 def _q_step(state: SolverState, A, G, cfg: SolverConfig, reporter: Reporter, outer: int) -> float:
+    """``G``: the full shape's descriptors, or one array per part (with the pins' landmarks)."""
     total = 0.0
     for i in range(len(state.parts)):
-        B = full_coefficients(state.evecs_full, state.full.mass, G, state.etas[i + 1])
+        Gi = G[i] if isinstance(G, list) else G
+        B = full_coefficients(state.evecs_full, state.full.mass, Gi, state.etas[i + 1])
 
         def cb(info: dict, i: int = i) -> None:
             kind = "MADMM" if info.get("stage") == "q_outer" else "CG"
@@ -500,7 +557,13 @@ def _z_step(
 ) -> dict:
     data_terms = [
         EtaDataTerm(
-            state.Q[i], A[i], state.evecs_full, state.full.mass, G, state.r[i], cfg.data.alpha
+            state.Q[i],
+            A[i],
+            state.evecs_full,
+            state.full.mass,
+            G[i] if isinstance(G, list) else G,
+            state.r[i],
+            cfg.data.alpha,
         )
         for i in range(len(state.parts))
     ]
@@ -559,6 +622,7 @@ def solve(
     parts: list[Shape],
     cfg: SolverConfig | None = None,
     reporter: Reporter | None = None,
+    pins: PinSet | None = None,
 ) -> SolverState:
     """Run Algorithm 1.
 
@@ -570,6 +634,9 @@ def solve(
     cfg : SolverConfig, optional
     reporter : Reporter, optional
         Progress callback and cancel flag.
+    pins : PinSet, optional
+        The user's pins in these shapes' vertex indices: landmark descriptors, the pinned
+        parts' initial regions and reach, and fixed points of every map (:mod:`spfc_core.pins`).
 
     Returns
     -------
@@ -605,7 +672,13 @@ def solve(
     reporter.emit("setup", message="descriptors")
     G, F = compute_descriptors(full_n, parts_n, cfg.descriptors, evals_full, evecs_full, eig_parts)
     state.descriptors = (G, F)
-    A = [part_coefficients(state.evecs_parts[i], p.mass, F[i]) for i, p in enumerate(parts_n)]
+    if pins:
+        state.pins = pins
+        reporter.emit("setup", message="pins")
+        G_data, F_data = pins.landmark_descriptors(full_n, parts_n, G, F)
+    else:
+        G_data, F_data = G, F
+    A = [part_coefficients(state.evecs_parts[i], p.mass, F_data[i]) for i, p in enumerate(parts_n)]
     reporter.emit("setup", message="part regulariser")
     regularizers = PartRegularizerSet(full_n, parts_n, cfg.hamiltonian) if cfg.gamma1 > 0 else None
     seg_cfg = cfg.segmentation
@@ -627,13 +700,15 @@ def solve(
     if cfg.init == "proposal":
         reporter.emit("setup", message="region proposals")
         state.Z = proposal_Z(state, G, F, cfg, check=reporter.check)
+        if pins:
+            state.Z = pinned_proposal_Z(state, cfg)
         state.etas = eta_of(state.Z)
         state.timings["proposal"] = time.perf_counter() - t1
-        q_energy = _q_step(state, A, G, cfg, reporter, outer=0)
+        q_energy = _q_step(state, A, G_data, cfg, reporter, outer=0)
     else:
         state.etas = np.ones((len(parts_n) + 1, n))
         state.Z = z_of(state.etas)
-        q_energy = _q_step(state, A, G, cfg, reporter, outer=0)
+        q_energy = _q_step(state, A, G_data, cfg, reporter, outer=0)
         state.Z = _initial_Z(state, A, cfg.init)
         state.etas = eta_of(state.Z)
     state.timings["q_step"] = state.timings.get("q_step", 0.0) + (time.perf_counter() - t1)
@@ -663,13 +738,13 @@ def solve(
         if cfg.relocalise:
             state.Z = relocalised_Z(state, cfg, cancel=reporter.cancelled)
             state.etas = eta_of(state.Z)
-        terms = _z_step(state, A, G, cfg, regularizers, segmentation, reporter, outer)
+        terms = _z_step(state, A, G_data, cfg, regularizers, segmentation, reporter, outer)
         tq = time.perf_counter()
         state.timings["z_step"] = state.timings.get("z_step", 0.0) + (tq - tz)
         if outer == cfg.max_outer and not cfg.final_q_step:
             q_energy = float("nan")
         else:
-            q_energy = _q_step(state, A, G, warm_cfg, reporter, outer)
+            q_energy = _q_step(state, A, G_data, warm_cfg, reporter, outer)
         state.timings["q_step"] += time.perf_counter() - tq
         terms["q"] = q_energy
         total = (
@@ -693,13 +768,16 @@ def solve(
 
     for i in range(len(parts_n)):
         region = full_n.grow(state.etas[i + 1] > 0.5, 3)
+        if pins:
+            region[pins.targets[i]] = True
         if region.sum() < 3:
             region = None
-        state.p2p.append(
-            pointmap_from_q(
-                state.Q[i], state.evecs_parts[i], evecs_full, state.r[i], target_mask=region
-            )
+        p2p = pointmap_from_q(
+            state.Q[i], state.evecs_parts[i], evecs_full, state.r[i], target_mask=region
         )
+        if pins:
+            p2p[pins.rows[i]] = pins.targets[i]
+        state.p2p.append(p2p)
         state.C.append(functional_map_from_q(state.Q[i]))
     return state
 

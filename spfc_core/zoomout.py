@@ -180,6 +180,13 @@ class ZoomOutResult:
     elapsed: float
 
 
+def _fixed_weight(mass_part: NDArray) -> float:
+    """Least-squares weight of a fixed point (pin) in the fit of ``C``."""
+    from .pins import FIT_WEIGHT
+
+    return FIT_WEIGHT * float(np.mean(mass_part))
+
+
 def schedule(
     k0: int,
     k_end: int,
@@ -264,6 +271,7 @@ def fit_C(
     evecs_full: NDArray,
     p2p: NDArray,
     rows: NDArray | None = None,
+    weights: NDArray | None = None,
 ) -> NDArray:
     """Functional map ``C_{Y→X}`` of a point map.
 
@@ -277,14 +285,19 @@ def fit_C(
     rows : (s,) int64 ndarray, optional
         Part vertices the map is known at; then ``C`` is the mass-weighted least-squares fit
         ``argmin Σ_i m_i ||Φ_X[i] C − Φ_Y[T(i)]||²`` on these rows.
+    weights : (n_x,) ndarray, optional
+        Weights replacing the masses in that least-squares fit (pinned vertices weigh more);
+        the fit is then least squares even on all rows.
 
     Returns
     -------
     (k_p, k_f) ndarray
     """
-    if rows is None:
+    if rows is None and weights is None:
         return evecs_part.T @ (mass_part[:, None] * evecs_full[p2p])
-    w = mass_part[rows]
+    if rows is None:
+        rows = np.arange(evecs_part.shape[0])
+    w = (mass_part if weights is None else weights)[rows]
     A = evecs_part[rows]
     G = A.T @ (w[:, None] * A)
     rhs = A.T @ (w[:, None] * evecs_full[p2p])
@@ -305,6 +318,21 @@ class _Problem:
     rows_part: NDArray | None  # part subsample of the sampled steps (None = all)
     rows_full: NDArray  # full subsample of the sampled steps (within targets)
     cancel: Callable[[], bool] | None
+    fixed_rows: NDArray | None = None  # (s,) part vertices with a fixed target (pins)
+    fixed_targets: NDArray | None = None  # (s,) their full vertices
+    fit_weights: NDArray | None = None  # (n_x,) least-squares weights of C (pins weigh more)
+
+    def impose(self, p2p: NDArray, rows: NDArray | None) -> NDArray:
+        """``p2p`` of part ``rows`` (None = all) with the fixed vertices at their targets."""
+        if self.fixed_rows is None:
+            return p2p
+        if rows is None:
+            p2p[self.fixed_rows] = self.fixed_targets
+            return p2p
+        pos = np.searchsorted(rows, self.fixed_rows)
+        ok = (pos < len(rows)) & (rows[np.clip(pos, 0, len(rows) - 1)] == self.fixed_rows)
+        p2p[pos[ok]] = self.fixed_targets[ok]
+        return p2p
 
 
 @dataclass
@@ -374,6 +402,7 @@ class ZoomOut:
         callback: Callable[[dict], None] | None = None,
         cancel: Callable[[], bool] | None = None,
         evals_part: NDArray | None = None,
+        fixed: tuple[NDArray, NDArray] | None = None,
     ) -> ZoomOutResult:
         """Run every step; the parameters are :func:`zoomout`'s."""
         state = self.start(
@@ -388,6 +417,7 @@ class ZoomOut:
             target_mask=target_mask,
             cancel=cancel,
             evals_part=evals_part,
+            fixed=fixed,
         )
         while not state.done:
             info = self.step(state)
@@ -408,6 +438,7 @@ class ZoomOut:
         target_mask: NDArray | None = None,
         cancel: Callable[[], bool] | None = None,
         evals_part: NDArray | None = None,
+        fixed: tuple[NDArray, NDArray] | None = None,
     ) -> ZoomOutState:
         """Check the inputs, plan the schedule, draw the subsamples and build the start map.
 
@@ -461,13 +492,44 @@ class ZoomOut:
             if cfg.n_samples_full is not None and len(targets) > cfg.n_samples_full
             else targets
         )
-        problem = _Problem(ex, mx, ey, my, targets, lam, rp_cfg, rows_part, rows_full, cancel)
+        fixed_rows = fixed_targets = weights = None
+        if fixed is not None and len(fixed[0]):
+            fixed_rows, order = np.unique(np.asarray(fixed[0], dtype=np.int64), return_index=True)
+            fixed_targets = np.asarray(fixed[1], dtype=np.int64)[order]
+            if fixed_rows.min() < 0 or fixed_rows.max() >= n_x:
+                raise InputError("fixed", f"part vertices must be in [0, {n_x - 1}]")
+            if fixed_targets.min() < 0 or fixed_targets.max() >= n_y:
+                raise InputError("fixed", f"full vertices must be in [0, {n_y - 1}]")
+            weights = mx.copy()
+            weights[fixed_rows] = _fixed_weight(mx)
+            if rows_part is not None:
+                rows_part = np.union1d(rows_part, fixed_rows)
+            if p2p is not None:
+                p2p = p2p.copy()
+                p2p[fixed_rows] = fixed_targets
+        problem = _Problem(
+            ex,
+            mx,
+            ey,
+            my,
+            targets,
+            lam,
+            rp_cfg,
+            rows_part,
+            rows_full,
+            cancel,
+            fixed_rows,
+            fixed_targets,
+            weights,
+        )
         # The start map, at full resolution.
         if p2p is None:
             kp0, kf0 = C.shape
-            p2p = self._recover(problem, C, kp0, kf0, None, targets, False)
+            p2p = problem.impose(self._recover(problem, C, kp0, kf0, None, targets, False), None)
         elif mask is not None and not mask[p2p].all():
             outside = ~mask[p2p]
+            if fixed_rows is not None:
+                outside[fixed_rows] = False
             kp, kf = sizes[0]
             C0 = fit_C(ex[:, :kp], mx, ey[:, :kf], p2p)
             p2p = p2p.copy()
@@ -510,10 +572,12 @@ class ZoomOut:
         if pb.cancel is not None and pb.cancel():
             raise Cancelled("zoomout cancelled")
         ex, ey = pb.evecs_part, pb.evecs_full
-        C = fit_C(ex[:, :kp], pb.mass_part, ey[:, :kf], state.current, state.current_rows)
+        C = fit_C(
+            ex[:, :kp], pb.mass_part, ey[:, :kf], state.current, state.current_rows, pb.fit_weights
+        )
         use_rpmr = self.uses_rpmr(i, state.n_grow)
         if self.full_resolution(i, state.n_grow, pb.rows_part is None):
-            new = self._recover(pb, C, kp, kf, None, pb.targets, use_rpmr)
+            new = pb.impose(self._recover(pb, C, kp, kf, None, pb.targets, use_rpmr), None)
             # extra final iterations stop at the fixed point (same map ⇒ same C)
             converged = (
                 i >= state.n_grow
@@ -523,7 +587,9 @@ class ZoomOut:
             state.current, state.current_rows = new, None
             state.p2p, state.p2p_step = new, i
         else:
-            state.current = self._recover(pb, C, kp, kf, pb.rows_part, pb.rows_full, use_rpmr)
+            state.current = pb.impose(
+                self._recover(pb, C, kp, kf, pb.rows_part, pb.rows_full, use_rpmr), pb.rows_part
+            )
             state.current_rows = pb.rows_part
             converged = False
         state.history.append((kp, kf))
@@ -544,7 +610,13 @@ class ZoomOut:
         """The result of a run: its latest full-resolution map and that map's ``C``."""
         pb = state.problem
         kp, kf = state.sizes[-1]
-        C = fit_C(pb.evecs_part[:, :kp], pb.mass_part, pb.evecs_full[:, :kf], state.p2p)
+        C = fit_C(
+            pb.evecs_part[:, :kp],
+            pb.mass_part,
+            pb.evecs_full[:, :kf],
+            state.p2p,
+            weights=pb.fit_weights,
+        )
         return ZoomOutResult(
             state.p2p.astype(np.int64),
             C,
@@ -626,6 +698,7 @@ def zoomout(
     callback: Callable[[dict], None] | None = None,
     cancel: Callable[[], bool] | None = None,
     evals_part: NDArray | None = None,
+    fixed: tuple[NDArray, NDArray] | None = None,
 ) -> ZoomOutResult:
     """Refine a part → full correspondence by partial (regularized) ZoomOut.
 
@@ -660,6 +733,9 @@ def zoomout(
         Polled at least every step and inside RPMR; raises :class:`Cancelled` when True.
     evals_part : (K_x,) ndarray, optional
         Part eigenvalues (RPMR regulariser weights). None: Weyl's law ``λ_l ∝ l``.
+    fixed : ((s,) int64 ndarray, (s,) int64 ndarray), optional
+        Fixed points (pins): these part vertices always map to these full vertices, and they
+        weigh :data:`spfc_core.pins.FIT_WEIGHT` mean vertex masses in the fit of ``C``.
 
     Returns
     -------
@@ -678,4 +754,5 @@ def zoomout(
         callback=callback,
         cancel=cancel,
         evals_part=evals_part,
+        fixed=fixed,
     )
