@@ -146,6 +146,8 @@ def zoomout_part(method: str) -> PartRefiner:
         refiner = ZoomOut(zcfg)
         pins = getattr(state, "pins", None)
         fixed = pins.of(i) if pins and len(pins.rows[i]) else None
+        if fixed is not None:  # a pinned part stays within its pins' reach
+            mask = pinned_target(state, i, mask)
         res = refiner(
             state.evecs_parts[i],
             state.parts[i].mass,
@@ -164,12 +166,38 @@ def zoomout_part(method: str) -> PartRefiner:
         if cfg.orientation and (fixed is None or len(fixed[0]) < 2):
             p2p = orient_part(state, i, res.p2p, zcfg, mask, cancel=reporter.cancelled)
             if fixed is not None:
-                p2p = p2p.copy()
-                p2p[fixed[0]] = fixed[1]
+                p2p = keep_pinned_orientation(state, i, res.p2p, p2p)
             return p2p
         return res.p2p
 
     return refine_part
+
+
+def pinned_target(state: SolverState, i: int, mask: NDArray | None) -> NDArray:
+    """Target region of pinned part ``i``: ``mask`` (None = everywhere) within its pins'
+    reach (:meth:`spfc_core.pins.PinSet.reach_masks`), with the pins' full vertices."""
+    pins = state.pins
+    reach = pins.reach_masks(state.full, state.parts)[i]
+    out = reach.copy() if mask is None else (mask & reach)
+    out[pins.targets[i]] = True
+    return out
+
+
+def keep_pinned_orientation(
+    state: SolverState, i: int, refined: NDArray, oriented: NDArray
+) -> NDArray:
+    """The orientation step's map of pinned part ``i`` unless it moved the pinned vertices'
+    images away from their pins (further than the refined map did), with the pins imposed."""
+    rows, targets = state.pins.of(i)
+    v = state.full.vertices
+
+    def miss(m: NDArray) -> float:
+        return float(np.mean(np.linalg.norm(v[m[rows]] - v[targets], axis=1)))
+
+    keep = oriented if miss(oriented) <= miss(refined) + 1e-12 else refined
+    keep = np.asarray(keep, dtype=np.int64).copy()
+    keep[rows] = targets
+    return keep
 
 
 def keep_solver_maps(state: SolverState, cfg: RefineConfig, reporter: Reporter) -> list[NDArray]:
