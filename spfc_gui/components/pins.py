@@ -1,0 +1,190 @@
+"""Pins the user places in the app (no Qt): pick a part vertex, then its match on the full
+shape; move or delete pins; undo and redo.
+
+The views work in the shapes' vertex indices; pins are kept as :class:`spfc_core.pins.Pin`
+(file vertex order, what ``match(pins=...)``, the CSV and ``report.json`` use), converted
+with :meth:`spfc_core.Shape.to_file_index` / :meth:`~spfc_core.Shape.from_file_index`.
+Every change is checked by :func:`spfc_core.pins.check_pins`; a refused change leaves the
+pins as they were and raises :class:`~spfc_core.pins.PinError` with the reason.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from spfc_core.pins import Pin, PinError, check_pins, read_pins_csv, write_pins_csv
+
+from .events import Event, EventedList
+from .problem import ProblemModel
+
+#: Undo steps kept.
+UNDO_DEPTH = 100
+
+
+@dataclass(frozen=True)
+class PinMarker:
+    """What the views draw for one pin: its number (1-based) on both shapes.
+
+    Attributes
+    ----------
+    number : int
+    part : int
+    part_vertex : int
+        Shape vertex of the part.
+    full_vertex : int
+        Shape vertex of the full shape.
+    """
+
+    number: int
+    part: int
+    part_vertex: int
+    full_vertex: int
+
+
+class PinsModel:
+    """The problem's pins and the pin being placed.
+
+    Events
+    ------
+    changed()
+        The pins changed (added, moved, removed, undone, loaded).
+    pending(part, vertex)
+        A part vertex waits for its full-shape match; ``(None, None)`` when cancelled or done.
+    """
+
+    def __init__(self, problem: ProblemModel) -> None:
+        self.problem = problem
+        self.pins: EventedList[Pin] = EventedList(name="pins")
+        self.changed = Event("pins.changed")
+        self.pending = Event("pins.pending")
+        self.waiting: tuple[int, int] | None = None
+        self._undo: list[list[Pin]] = []
+        self._redo: list[list[Pin]] = []
+
+    # ---- placing ---------------------------------------------------------------------------
+
+    def begin(self, part: int, vertex: int) -> None:
+        """Start a pin at shape ``vertex`` of part ``part``; :meth:`complete` finishes it."""
+        parts = self.problem.parts
+        if not 0 <= part < len(parts) or not 0 <= vertex < parts[part].n_vertices:
+            raise PinError("pins", f"no vertex {vertex} on part {part}")
+        self.waiting = (int(part), int(vertex))
+        self.pending.emit(*self.waiting)
+
+    def cancel(self) -> None:
+        """Drop the pin being placed."""
+        if self.waiting is not None:
+            self.waiting = None
+            self.pending.emit(None, None)
+
+    def complete(self, full_vertex: int) -> Pin:
+        """Finish the pin being placed at shape vertex ``full_vertex`` of the full shape."""
+        if self.waiting is None:
+            raise PinError("pins", "pick a part vertex first, then its match on the full shape")
+        part, vertex = self.waiting
+        pin = self._to_pin(part, vertex, full_vertex)
+        self._apply([*self.pins, pin])
+        self.waiting = None
+        self.pending.emit(None, None)
+        return pin
+
+    def move(self, index: int, part_vertex: int | None = None, full_vertex: int | None = None):
+        """Move pin ``index`` (0-based) to other shape vertices on either side."""
+        old = self.pins[index]
+        cur = self.markers()[index]
+        pin = self._to_pin(
+            old.part,
+            cur.part_vertex if part_vertex is None else part_vertex,
+            cur.full_vertex if full_vertex is None else full_vertex,
+        )
+        items = list(self.pins)
+        items[index] = pin
+        self._apply(items)
+
+    def remove(self, index: int) -> None:
+        """Delete pin ``index`` (0-based); the later pins are renumbered."""
+        items = list(self.pins)
+        del items[index]
+        self._apply(items)
+
+    def clear(self) -> None:
+        """Delete every pin (undoable)."""
+        if len(self.pins):
+            self._apply([])
+
+    # ---- undo ------------------------------------------------------------------------------
+
+    @property
+    def can_undo(self) -> bool:
+        return bool(self._undo)
+
+    @property
+    def can_redo(self) -> bool:
+        return bool(self._redo)
+
+    def undo(self) -> None:
+        if self._undo:
+            self._redo.append(list(self.pins))
+            self._set(self._undo.pop())
+
+    def redo(self) -> None:
+        if self._redo:
+            self._undo.append(list(self.pins))
+            self._set(self._redo.pop())
+
+    # ---- what the views and the run read ---------------------------------------------------
+
+    def markers(self) -> list[PinMarker]:
+        """Numbered markers in shape vertex indices (what the views draw)."""
+        full, parts = self.problem.full, self.problem.parts
+        out = []
+        for n, p in enumerate(self.pins, start=1):
+            pv = int(parts[p.part].from_file_index(np.array([p.part_vertex]))[0])
+            fv = int(full.from_file_index(np.array([p.full_vertex]))[0])
+            out.append(PinMarker(n, p.part, pv, fv))
+        return out
+
+    def for_match(self) -> list[Pin]:
+        """The pins to give ``match(pins=...)``."""
+        return list(self.pins)
+
+    def save_csv(self, path: str | Path) -> None:
+        write_pins_csv(path, self.pins, self.problem.part_names)
+
+    def load_csv(self, path: str | Path) -> None:
+        """Replace the pins by a CSV's (undoable); a bad file changes nothing."""
+        pins = read_pins_csv(path, self.problem.part_names)
+        self._apply(pins, source=str(path))
+
+    # ---- internals -------------------------------------------------------------------------
+
+    def _to_pin(self, part: int, part_vertex: int, full_vertex: int) -> Pin:
+        full, parts = self.problem.full, self.problem.parts
+        if full is None or not 0 <= part < len(parts):
+            raise PinError("pins", "load a problem first")
+        if not 0 <= part_vertex < parts[part].n_vertices:
+            raise PinError("pins", f"no vertex {part_vertex} on {parts[part].name!r}")
+        if not 0 <= full_vertex < full.n_vertices:
+            raise PinError("pins", f"no vertex {full_vertex} on {full.name!r}")
+        return Pin(
+            int(part),
+            int(parts[part].to_file_index(np.array([part_vertex]))[0]),
+            int(full.to_file_index(np.array([full_vertex]))[0]),
+        )
+
+    def _apply(self, items: list[Pin], source: str = "pins") -> None:
+        checked = check_pins(items, self.problem.full, self.problem.parts, source=source)
+        self._undo.append(list(self.pins))
+        del self._undo[:-UNDO_DEPTH]
+        self._redo.clear()
+        self._set(checked)
+
+    def _set(self, items: list[Pin]) -> None:
+        self.pins.set_items(items)
+        self.changed.emit()
+
+
+__all__ = ["PinMarker", "PinsModel", "UNDO_DEPTH"]
