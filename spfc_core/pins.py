@@ -75,6 +75,10 @@ class Pin:
     part_vertex: int
     full_vertex: int
 
+    def __iter__(self):
+        """``part, part_vertex, full_vertex = pin``."""
+        return iter((self.part, self.part_vertex, self.full_vertex))
+
     def as_dict(self, part_names: Sequence[str] | None = None) -> dict[str, Any]:
         """``{"part", "part_vertex", "full_vertex"}``; ``part`` is the name when given."""
         part: Any = part_names[self.part] if part_names is not None else self.part

@@ -194,12 +194,17 @@ def run_match(
     gts: Sequence[GroundTruth | None],
     callback: Callable[[Snapshot], Any] | None,
     cancel: threading.Event,
+    pins: Sequence[Any] | None = None,
 ) -> RunOutput:
     """:func:`spfc_core.pipeline.match`, then the evaluation when a part has ground truth.
 
-    Raises :class:`~spfc_core.errors.Cancelled` when ``cancel`` is set, even after the match.
+    ``pins``: (part, part_vertex, full_vertex) triples in file vertex order
+    (:mod:`spfc_core.pins`). Raises :class:`~spfc_core.errors.Cancelled` when ``cancel`` is
+    set, even after the match.
     """
-    result = _pipeline.match(full, list(parts), config, callback=callback, cancel=cancel)
+    result = _pipeline.match(
+        full, list(parts), config, callback=callback, cancel=cancel, pins=pins or None
+    )
     output = RunOutput(result=result)
     if any(g is not None for g in gts):
         from spfc_core.evaluate import THRESHOLDS
@@ -272,8 +277,10 @@ def make_job(
     config: MatchConfig,
     gts: Sequence[GroundTruth | None],
     child_setup: Callable[[], Any] | None = None,
+    pins: Sequence[Any] = (),
 ) -> dict[str, Any]:
-    """What the child needs: shapes as plain arrays, the config, the ground truths.
+    """What the child needs: shapes as plain arrays, the config, the ground truths, the pins
+    (plain (part, part_vertex, full_vertex) triples, file vertex order).
 
     ``child_setup`` (a picklable callable, e.g. ``functools.partial(exec, code)``; for tests
     and diagnostics) is called in the child before the match.
@@ -285,6 +292,7 @@ def make_job(
         "gts": list(gts),
         "child_setup": child_setup,
         "snapshot_interval_s": SNAPSHOT_INTERVAL_S,
+        "pins": [(int(a), int(b), int(c)) for a, b, c in pins],
     }
 
 
@@ -444,7 +452,9 @@ def child_main() -> None:
             lambda s: channel.send(("snapshot", s)), job["snapshot_interval_s"]
         )
         try:
-            output = run_match(full, parts, job["config"], job["gts"], throttle, cancel)
+            output = run_match(
+                full, parts, job["config"], job["gts"], throttle, cancel, job.get("pins")
+            )
         finally:
             throttle.flush()
             channel.send(("stats", _stats(t0, throttle)))

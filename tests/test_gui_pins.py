@@ -107,3 +107,25 @@ def test_pins_are_stored_in_file_order():
     pin = model.for_match()[0]
     assert pin.full_vertex == int(full.vertex_ids[full.n_vertices - 1])
     assert model.markers()[0].full_vertex == full.n_vertices - 1
+
+
+def test_solver_child_job_carries_the_pins_to_the_match():
+    """The app's pins reach ``match(pins=...)`` in the solver child (job and run_match)."""
+    import pickle
+    import threading
+
+    from spfc_core.pins import simulate_pins
+    from spfc_core.pipeline import fast_test_config
+    from spfc_gui.solver_process import make_job, run_match
+
+    from .test_bench import capsule
+
+    full = capsule()
+    part, ids = full.submesh(full.vertices[:, 2] < -0.2, name="bottom")
+    pins = simulate_pins(full, [part], [np.asarray(ids)], 2)
+    cfg = fast_test_config()
+    job = pickle.loads(pickle.dumps(make_job(full, [part], cfg, [None], pins=pins)))
+    assert job["pins"] == [tuple(p) for p in pins]
+    out = run_match(full, [part], cfg, [None], None, threading.Event(), job["pins"])
+    assert out.result.pins == pins
+    assert all(out.result.p2p[0][p.part_vertex] == p.full_vertex for p in pins)
