@@ -43,7 +43,7 @@ from .menus import build_menus
 from .panels import InspectionPanel, RunPanel
 from .params import make_settings
 from .run_controller import RunController
-from .views import CameraLink, PartsGrid, ShapeView
+from .views import PIN_COLOR, CameraLink, PartsGrid, ShapeView
 from .worker import STARTING_MESSAGE, RunOutput
 
 log = logging.getLogger(__name__)
@@ -197,6 +197,8 @@ class MainWindow(QMainWindow):
         self._observe(m.problem.result_changed, lambda _r: self._update_inspection())
         self._observe(m.display.changed, self._on_display_changed)
         self._observe(m.picks.picked, self._on_picked)
+        self._observe(m.pins.changed, self._show_pins)
+        self._observe(m.pins.pending, self._on_pin_pending)
         self._observe(run.history_reset, self._on_history_reset)
         self._observe(run.progress, self._on_progress)
         self._observe(run.concluded, self._on_concluded)
@@ -427,7 +429,7 @@ class MainWindow(QMainWindow):
             self.show_error("Cannot match", str(exc))
             return False
         self.model.clear_result()
-        self.runner.start(full, parts, config, self.model.gts)
+        self.runner.start(full, parts, config, self.model.gts, self.app_model.pins.for_match())
         self._set_running(True)
         self.run_panel.set_progress(None, STARTING_MESSAGE, STARTING_MESSAGE)
         self._live_timer.setInterval(LIVE_INTERVAL_MS)
@@ -582,7 +584,9 @@ class MainWindow(QMainWindow):
     # ---- picking -------------------------------------------------------------------------
 
     def _on_pick(self, view: ShapeView, vertex: int) -> None:
-        if view is self.full_view:
+        if self.pin_mode:
+            self.place_pin(view, vertex)
+        elif view is self.full_view:
             self.pick_full_vertex(vertex)
         elif view in self.parts_grid.views:
             self.pick_part_vertex(self.parts_grid.views.index(view), vertex)
@@ -594,6 +598,45 @@ class MainWindow(QMainWindow):
     def pick_full_vertex(self, vertex: int) -> Pick:
         """Mark ``vertex`` of the full shape; show which part (and part vertex) matches there."""
         return self.app_model.picks.pick_full_vertex(vertex)
+
+    # ---- pins ----------------------------------------------------------------------------
+
+    pin_mode = property(lambda self: self.action_pin_mode.isChecked())
+
+    def place_pin(self, view: ShapeView, vertex: int) -> None:
+        """Pin mode: a part vertex starts a pin, the full vertex picked next finishes it."""
+        from spfc_core.pins import PinError
+
+        pins = self.app_model.pins
+        try:
+            if view is self.full_view:
+                pin = pins.complete(vertex)
+                self.statusBar().showMessage(
+                    f"pin {len(pins.pins)}: {self.model.part_names[pin.part]} vertex "
+                    f"{pin.part_vertex} ↔ full vertex {pin.full_vertex}",
+                    STATUS_MS,
+                )
+            elif view in self.parts_grid.views:
+                pins.begin(self.parts_grid.views.index(view), vertex)
+        except PinError as exc:
+            self.statusBar().showMessage(exc.problem, STATUS_MS)
+
+    def _on_pin_pending(self, part, vertex) -> None:
+        for i, v in enumerate(self.parts_grid.views):
+            v.mark_vertex(vertex if i == part else None, PIN_COLOR)
+        if part is not None:
+            self.statusBar().showMessage(
+                f"{self.model.part_names[part]} vertex {vertex}: now pick its match on the "
+                "full shape",
+                STATUS_MS,
+            )
+
+    def _show_pins(self) -> None:
+        """Numbered pin markers on the full shape and on every part."""
+        markers = self.app_model.pins.markers()
+        self.full_view.show_pins([(m.number, m.full_vertex) for m in markers])
+        for i, v in enumerate(self.parts_grid.views):
+            v.show_pins([(m.number, m.part_vertex) for m in markers if m.part == i])
 
     @property
     def last_pick(self) -> Pick | None:

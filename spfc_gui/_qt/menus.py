@@ -60,7 +60,22 @@ def build_menus(w: MainWindow) -> None:
     w.action_match = action("&Match", w.start_match, "Ctrl+M")
     w.action_cancel = action("&Cancel", w.cancel_match, "Esc")
     run_menu.addActions([w.action_match, w.action_cancel])
+    pins = w.app_model.pins
+    pins_menu = w.menuBar().addMenu("&Pins")
+    w.action_pin_mode = QAction("&Place pins (right-click a part, then the full shape)", w)
+    w.action_pin_mode.setCheckable(True)
+    w.action_pin_mode.setShortcut(QKeySequence("P"))
+    w.action_pin_mode.toggled.connect(lambda on: None if on else pins.cancel())
+    w.action_delete_pin = action("&Delete last pin", lambda: pins.remove(-1) if pins.pins else None)
+    w.action_undo_pin = action("&Undo", pins.undo, std.Undo)
+    w.action_redo_pin = action("&Redo", pins.redo, std.Redo)
+    w.action_clear_pins = action("&Clear pins", pins.clear)
+    pins_menu.addActions(
+        [w.action_pin_mode, w.action_delete_pin, w.action_undo_pin, w.action_redo_pin]
+    )
+    pins_menu.addAction(w.action_clear_pins)
     w.file_menu, w.view_menu, w.run_menu = file_menu, view_menu, run_menu
+    w.pins_menu = pins_menu
 
 
 def ask_open_full(w: MainWindow) -> None:

@@ -31,6 +31,10 @@ POINT_SIZE = 7
 
 MARKER_ACTOR = "marker"
 """Actor name of the picked-vertex marker."""
+PINS_ACTOR = "pins"
+"""Actor name of the numbered pin markers."""
+PIN_COLOR = "#ffd400"
+"""Colour of pins (and of a part vertex waiting for its match)."""
 
 VIEW_BACKEND_ENV = "SPFC_GUI_VIEWS"
 """Environment variable choosing the 3D views' widget: ``native`` or ``opengl``."""
@@ -176,6 +180,7 @@ class ShapeView(QFrame):
         self.mode = "rgb"
         self.culling = False
         self.marked_vertex: int | None = None
+        self.pins_shown: list[tuple[int, int]] = []  # (number, vertex) of the pin markers
         self._camera_aspect: float | None = None  # width / height the camera was fitted for
         self._texture: pv.Texture | None = None
         self._texture_source: pv.Texture | None = None
@@ -204,6 +209,7 @@ class ShapeView(QFrame):
         self.mesh.point_data["rgb"] = coloring.solid(shape.n_vertices, color)
         self.culling = is_closed_outward(shape)
         self.marked_vertex = None
+        self.pins_shown = []
         self.plotter.clear_actors()
         self._add_surface("rgb")
         if shape.is_point_cloud:
@@ -307,10 +313,33 @@ class ShapeView(QFrame):
         if render:
             self.render()
 
+    def show_pins(self, pins: Sequence[tuple[int, int]], render: bool = True) -> None:
+        """Numbered pin markers: ``(number, vertex)`` pairs (an empty list removes them)."""
+        self.plotter.remove_actor(PINS_ACTOR, render=False)
+        self.pins_shown = list(pins)
+        if pins and self.mesh is not None:
+            points = self.mesh.points[[v for _, v in pins]]
+            self.plotter.add_point_labels(
+                points,
+                [str(n) for n, _ in pins],
+                name=PINS_ACTOR,
+                point_color=PIN_COLOR,
+                point_size=14,
+                render_points_as_spheres=True,
+                font_size=14,
+                shape_opacity=0.6,
+                always_visible=True,
+                pickable=False,
+                reset_camera=False,
+            )
+        if render:
+            self.render()
+
     def clear_shape(self) -> None:
         """Remove the shape and show the placeholder text."""
         self.shape = self.mesh = None
         self.marked_vertex = None
+        self.pins_shown = []
         self.plotter.clear_actors()
         self._show_placeholder()
         self.render()

@@ -119,8 +119,10 @@ class MatchWorker(QObject):
         gts: Sequence[GroundTruth | None],
         in_process: bool = False,
         child_setup: Callable[[], Any] | None = None,
+        pins: Sequence[Any] = (),
     ) -> None:
         super().__init__()
+        self._pins = list(pins)
         self._full, self._parts, self._config = full, list(parts), config
         self._gts = list(gts)
         self._in_process = bool(in_process)
@@ -171,7 +173,13 @@ class MatchWorker(QObject):
     def _run_in_process(self) -> None:
         try:
             output = run_match(
-                self._full, self._parts, self._config, self._gts, self.snapshot.emit, self._cancel
+                self._full,
+                self._parts,
+                self._config,
+                self._gts,
+                self.snapshot.emit,
+                self._cancel,
+                self._pins,
             )
         except Cancelled:
             self.cancelled.emit()
@@ -185,7 +193,9 @@ class MatchWorker(QObject):
 
     def _run_child(self) -> None:
         proc = SolverProcess(
-            make_job(self._full, self._parts, self._config, self._gts, self._child_setup)
+            make_job(
+                self._full, self._parts, self._config, self._gts, self._child_setup, self._pins
+            )
         )
         try:
             try:

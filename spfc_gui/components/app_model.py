@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from .display_mode import DisplayModel
 from .picks import PickModel
+from .pins import PinsModel
 from .problem import ProblemModel
 from .run import RunModel
 
@@ -27,6 +28,7 @@ class AppModel:
     problem : ProblemModel
     run : RunModel
     picks : PickModel
+    pins : PinsModel
     display : DisplayModel
     """
 
@@ -34,6 +36,7 @@ class AppModel:
         self.problem = problem if problem is not None else ProblemModel()
         self.run = RunModel()
         self.picks = PickModel(self.problem)
+        self.pins = PinsModel(self.problem)
         self.display = DisplayModel()
         self.problem.full_changed.connect(self._problem_changed)
         self.problem.parts_changed.connect(self._problem_changed)
@@ -44,6 +47,7 @@ class AppModel:
     def _problem_changed(self, *_args) -> None:
         self.run.reset()
         self.picks.clear()
+        self.pins.reset()
         if self.display.only_part is not None and self.display.only_part >= self.problem.n_parts:
             self.display.set_only_part(None)
 

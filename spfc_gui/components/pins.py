@@ -110,6 +110,14 @@ class PinsModel:
         del items[index]
         self._apply(items)
 
+    def reset(self) -> None:
+        """Forget the pins and their undo history (the problem changed: they belonged to it)."""
+        self.waiting = None
+        self._undo.clear()
+        self._redo.clear()
+        if len(self.pins):
+            self._set([])
+
     def clear(self) -> None:
         """Delete every pin (undoable)."""
         if len(self.pins):
