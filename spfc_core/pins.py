@@ -50,6 +50,9 @@ LANDMARK_WEIGHT = 1.0
 REACH_SLACK = 0.15
 #: Weight of a pinned vertex in ZoomOut's least-squares fit of C, in mean vertex masses.
 FIT_WEIGHT = 50.0
+#: From this many pins on a part the refinement skips the orientation step (the pins fix
+#: the orientation); below, the step's choice is kept only if it keeps the pins.
+ORIENTATION_SKIP_PINS = 2
 
 
 class PinError(InputError):
@@ -434,23 +437,33 @@ class PinSet:
 
     def reach_masks(self, full: Shape, parts: Sequence[Shape]) -> list[NDArray | None]:
         """Where every pinned part can lie on the full shape: within ``(1 + REACH_SLACK)``
-        times the part's geodesic extent from each of its pins (None for unpinned parts)."""
+        times the part's geodesic extent from each of its pins (None for unpinned parts, and
+        for parts with a connected component without a pin: that piece could be anywhere)."""
         part_dist, full_dist = self.geodesics(full, parts)
+        margin_edges = 3.0 * _mean_edge(full)
         out: list[NDArray | None] = []
-        for i in range(len(parts)):
+        for i, part in enumerate(parts):
             if len(self.rows[i]) == 0:
+                out.append(None)
+                continue
+            labels = np.asarray(part.component_labels)
+            pinned_components = labels[self.rows[i]]
+            if len(np.unique(labels)) > len(np.unique(pinned_components)):
                 out.append(None)
                 continue
             dp = part_dist[i]
             extent = np.where(np.isfinite(dp), dp, 0.0).max(axis=1)  # (s,)
-            # a margin of a few edges for the graph geodesics' discretisation
-            margin = REACH_SLACK * extent + 3.0 * _mean_edge(full)
-            out.append(np.all(full_dist[i] <= (extent + margin)[:, None], axis=0))
+            within = full_dist[i] <= (extent * (1.0 + REACH_SLACK) + margin_edges)[:, None]
+            mask = np.zeros(full.n_vertices, dtype=bool)
+            for c in np.unique(pinned_components):  # a piece lies near its own pins
+                mask |= np.all(within[pinned_components == c], axis=0)
+            out.append(mask)
         return out
 
     def landmark_maps(self, full: Shape, parts: Sequence[Shape]) -> list[NDArray | None]:
         """Every pinned part's map by nearest neighbour in its pins' geodesic coordinates
-        (None for unpinned parts); the pinned vertices map to their pins."""
+        (None for unpinned parts; −1 on a connected component without a pin); the pinned
+        vertices map to their pins."""
         from .placement import landmark_map
 
         part_dist, full_dist = self.geodesics(full, parts)
@@ -461,8 +474,9 @@ class PinSet:
             if len(self.rows[i]) == 0:
                 out.append(None)
                 continue
-            fd = np.where(reach[i][None, :], full_dist[i], np.inf)
+            fd = full_dist[i] if reach[i] is None else np.where(reach[i], full_dist[i], np.inf)
             m = landmark_map(part_dist[i], fd, h)
+            m[~np.isfinite(part_dist[i]).any(axis=0)] = -1  # pieces without a pin: unknown
             m[self.rows[i]] = self.targets[i]
             out.append(m)
         return out

@@ -14,6 +14,7 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import NDArray
 
+from . import pins as pins_mod
 from .config import RefineConfig
 from .errors import InputError
 from .knn import nearest_neighbors
@@ -162,8 +163,8 @@ def zoomout_part(method: str) -> PartRefiner:
             evals_part=state.evals_parts[i],
             fixed=fixed,
         )
-        # two pins or more fix the orientation: no symmetric candidates to try
-        if cfg.orientation and (fixed is None or len(fixed[0]) < 2):
+        # enough pins fix the orientation: no symmetric candidates to try
+        if cfg.orientation and (fixed is None or len(fixed[0]) < pins_mod.ORIENTATION_SKIP_PINS):
             p2p = orient_part(state, i, res.p2p, zcfg, mask, cancel=reporter.cancelled)
             if fixed is not None:
                 p2p = keep_pinned_orientation(state, i, res.p2p, p2p)
@@ -178,6 +179,8 @@ def pinned_target(state: SolverState, i: int, mask: NDArray | None) -> NDArray:
     reach (:meth:`spfc_core.pins.PinSet.reach_masks`), with the pins' full vertices."""
     pins = state.pins
     reach = pins.reach_masks(state.full, state.parts)[i]
+    if reach is None:  # a piece without a pin: no bound
+        reach = np.ones(state.full.n_vertices, dtype=bool)
     out = reach.copy() if mask is None else (mask & reach)
     out[pins.targets[i]] = True
     return out

@@ -406,9 +406,11 @@ def pinned_proposal_Z(state: SolverState, cfg: SolverConfig) -> NDArray:
     scores = np.array(state.proposal_scores, dtype=np.float64)
     for i, m in enumerate(maps):
         if m is not None:
-            scores[i] = map_density(
+            density = map_density(
                 full, state.parts[i], m, state.evals_full, state.evecs_full, cfg.proposal_heat_t
             )
+            # a piece without a pin (m = −1 there) keeps its share of the proposal
+            scores[i] = density if np.all(m >= 0) else np.maximum(density, scores[i])
     state.proposal_scores = scores
     masks = _pinned_masks(state, scores, reach, np.array([p.area for p in state.parts]), cfg.joint)
     return _masks_to_Z(masks, cfg.init_z)
@@ -447,7 +449,7 @@ def relocalised_Z(state: SolverState, cfg: SolverConfig, cancel=None) -> NDArray
         # placed parts keep part of their placement density; the others mix in their votes
         placed = [
             (i < len(state.proposal_placements) and state.proposal_placements[i] is not None)
-            or reach[i] is not None
+            or (pins is not None and len(pins.rows[i]) > 0)
             for i in range(len(state.parts))
         ]
         w = np.where(placed, cfg.reloc_blend_placed, cfg.reloc_blend)[:, None]

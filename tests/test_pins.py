@@ -352,3 +352,25 @@ def test_bench_pins_rows_and_summary(tmp_path):
     # another N into the same folder is another run: refused
     argv[-1] = "1"
     assert cli.main([*argv, "--config", str(fast_config_file(tmp_path))]) == 2
+
+
+def test_reach_of_a_two_piece_part_bounds_each_piece_by_its_own_pins():
+    """A part made of both capsule caps: with a pin on one cap only, nothing bounds the
+    other (no reach); with a pin on each, each cap is bounded by its own pin."""
+    from .meshgen import icosphere
+
+    full = icosphere(3)
+    z = full.vertices[:, 2]
+    part, ids = full.submesh((z < -0.8) | (z > 0.8), name="caps")
+    gt = np.asarray(ids)
+    assert part.n_components == 2
+    pv = part.vertices[:, 2]
+    bottom, top = int(np.argmin(pv)), int(np.argmax(pv))
+    one = PinSet.from_pins(check_pins([(0, bottom, gt[bottom])], full, [part]), full, [part])
+    assert one.reach_masks(full, [part]) == [None]
+    lm = one.landmark_maps(full, [part])[0]
+    assert np.all(lm[pv > 0] == -1) and np.all(lm[pv < 0] >= 0)
+    both = [(0, bottom, gt[bottom]), (0, top, gt[top])]
+    two = PinSet.from_pins(check_pins(both, full, [part]), full, [part])
+    reach = two.reach_masks(full, [part])[0]
+    assert reach[gt].all() and not reach[np.abs(full.vertices[:, 2]) < 0.2].any()
