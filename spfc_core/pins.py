@@ -53,6 +53,9 @@ FIT_WEIGHT = 50.0
 #: From this many pins on a part the refinement skips the orientation step (the pins fix
 #: the orientation); below, the step's choice is kept only if it keeps the pins.
 ORIENTATION_SKIP_PINS = 2
+#: From this many pins on a part its initial region comes from its landmark map; with fewer,
+#: from its descriptor-vote proposal within the pins' reach.
+LANDMARK_PROPOSAL_PINS = 3
 
 
 class PinError(InputError):

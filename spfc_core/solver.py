@@ -404,8 +404,10 @@ def pinned_proposal_Z(state: SolverState, cfg: SolverConfig) -> NDArray:
     maps = pins.landmark_maps(full, state.parts)
     reach = pins.reach_masks(full, state.parts)
     scores = np.array(state.proposal_scores, dtype=np.float64)
+    from .pins import LANDMARK_PROPOSAL_PINS
+
     for i, m in enumerate(maps):
-        if m is not None:
+        if m is not None and len(pins.rows[i]) >= LANDMARK_PROPOSAL_PINS:
             density = map_density(
                 full, state.parts[i], m, state.evals_full, state.evecs_full, cfg.proposal_heat_t
             )
