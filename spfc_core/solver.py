@@ -394,9 +394,11 @@ def _pinned_masks(
 
 
 def pinned_proposal_Z(state: SolverState, cfg: SolverConfig) -> NDArray:
-    """Initial Z with the pins: a pinned part's proposal density is that of its landmark map
-    (:meth:`spfc_core.pins.PinSet.landmark_maps`) within its pins' reach; unpinned parts keep
-    their proposal (``state.proposal_scores``) and compete for the rest."""
+    """Initial Z with the pins: a part with at least ``LANDMARK_PROPOSAL_PINS`` pins starts
+    from the density of its landmark map (:meth:`spfc_core.pins.PinSet.landmark_maps`), one
+    with fewer from its proposal (``state.proposal_scores``); pinned parts stay within their
+    pins' reach, and unpinned parts compete for the rest."""
+    from .pins import LANDMARK_PROPOSAL_PINS
     from .proposals import map_density
 
     pins = state.pins
@@ -404,8 +406,6 @@ def pinned_proposal_Z(state: SolverState, cfg: SolverConfig) -> NDArray:
     maps = pins.landmark_maps(full, state.parts)
     reach = pins.reach_masks(full, state.parts)
     scores = np.array(state.proposal_scores, dtype=np.float64)
-    from .pins import LANDMARK_PROPOSAL_PINS
-
     for i, m in enumerate(maps):
         if m is not None and len(pins.rows[i]) >= LANDMARK_PROPOSAL_PINS:
             density = map_density(
