@@ -12,7 +12,8 @@ The solver and the refinement use them (:mod:`spfc_core.solver`, :mod:`spfc_core
   part, extra columns of its ``F_i`` and, from the pin's full vertex, of its ``G_i``;
 * localisation: a pinned part's initial region comes from the image of its landmark map
   (nearest neighbour in the pins' geodesic coordinates, as
-  :func:`spfc_core.placement.landmark_map`), and its region never leaves the pins' reach:
+  :func:`spfc_core.placement.landmark_map`; with fewer than ``LANDMARK_PROPOSAL_PINS`` pins
+  from its descriptor-vote proposal), and its region never leaves the pins' reach:
   a part vertex at geodesic distance ``d`` from a pin on the part is at most ``d`` away from
   the pin's full vertex on the full shape (the part is a piece of it);
 * fixed points: every map (relocalisation, ZoomOut steps, the final maps) sends a pinned
