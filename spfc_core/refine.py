@@ -14,6 +14,7 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import NDArray
 
+from . import pins as pins_mod
 from .config import RefineConfig
 from .errors import InputError
 from .knn import nearest_neighbors
@@ -35,8 +36,12 @@ PartRefiner = Callable[
 
 
 def target_region(state: SolverState, i: int, rings: int) -> NDArray | None:
-    """Part i's localised region {η_i > 0.5} grown by ``rings`` rings (None when empty)."""
+    """Part i's localised region {η_i > 0.5} grown by ``rings`` rings, with its pins' full
+    vertices (None when empty)."""
     mask = state.full.grow(state.etas[i + 1] > 0.5, rings)
+    pins = getattr(state, "pins", None)
+    if pins:
+        mask[pins.targets[i]] = True
     return mask if mask.sum() >= 3 else None
 
 
@@ -140,6 +145,10 @@ def zoomout_part(method: str) -> PartRefiner:
 
         zcfg = dataclasses.replace(cfg.zoomout, method=method)
         refiner = ZoomOut(zcfg)
+        pins = getattr(state, "pins", None)
+        fixed = pins.of(i) if pins and len(pins.rows[i]) else None
+        if fixed is not None:  # a pinned part stays within its pins' reach
+            mask = pinned_target(state, i, mask)
         res = refiner(
             state.evecs_parts[i],
             state.parts[i].mass,
@@ -152,12 +161,46 @@ def zoomout_part(method: str) -> PartRefiner:
             callback=snapshot,
             cancel=reporter.cancelled,
             evals_part=state.evals_parts[i],
+            fixed=fixed,
         )
-        if cfg.orientation:
-            return orient_part(state, i, res.p2p, zcfg, mask, cancel=reporter.cancelled)
+        # enough pins fix the orientation: no symmetric candidates to try
+        if cfg.orientation and (fixed is None or len(fixed[0]) < pins_mod.ORIENTATION_SKIP_PINS):
+            p2p = orient_part(state, i, res.p2p, zcfg, mask, cancel=reporter.cancelled)
+            if fixed is not None:
+                p2p = keep_pinned_orientation(state, i, res.p2p, p2p)
+            return p2p
         return res.p2p
 
     return refine_part
+
+
+def pinned_target(state: SolverState, i: int, mask: NDArray | None) -> NDArray:
+    """Target region of pinned part ``i``: ``mask`` (None = everywhere) within its pins'
+    reach (:meth:`spfc_core.pins.PinSet.reach_masks`), with the pins' full vertices."""
+    pins = state.pins
+    reach = pins.reach_masks(state.full, state.parts)[i]
+    if reach is None:  # a piece without a pin: no bound
+        reach = np.ones(state.full.n_vertices, dtype=bool)
+    out = reach.copy() if mask is None else (mask & reach)
+    out[pins.targets[i]] = True
+    return out
+
+
+def keep_pinned_orientation(
+    state: SolverState, i: int, refined: NDArray, oriented: NDArray
+) -> NDArray:
+    """The orientation step's map of pinned part ``i`` unless it moved the pinned vertices'
+    images away from their pins (further than the refined map did), with the pins imposed."""
+    rows, targets = state.pins.of(i)
+    v = state.full.vertices
+
+    def miss(m: NDArray) -> float:
+        return float(np.mean(np.linalg.norm(v[m[rows]] - v[targets], axis=1)))
+
+    keep = oriented if miss(oriented) <= miss(refined) + 1e-12 else refined
+    keep = np.asarray(keep, dtype=np.int64).copy()
+    keep[rows] = targets
+    return keep
 
 
 def keep_solver_maps(state: SolverState, cfg: RefineConfig, reporter: Reporter) -> list[NDArray]:
@@ -197,4 +240,6 @@ def refine(
             "refine.method",
             f"unknown method {cfg.method!r}; expected one of " + ", ".join(STRATEGIES),
         )
-    return strategy(state, cfg, reporter or Reporter())
+    maps = strategy(state, cfg, reporter or Reporter())
+    pins = getattr(state, "pins", None)
+    return pins.impose(maps) if pins else maps

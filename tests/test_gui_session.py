@@ -137,7 +137,7 @@ def _colours(window: MainWindow) -> list[np.ndarray]:
 def test_app_model_round_trip(tmp_path: Path) -> None:
     app = _finished_app(tmp_path)
     app.display.set_overlay("error")
-    app.pins = np.array([[0, 1, 2]])
+    app.pins.restore(np.array([[0, 1, 2], [1, 0, 7]]))
     assert app.unsaved
     save_session(app, tmp_path / "a.spfc", fast_test_config())
     assert not app.unsaved
@@ -159,8 +159,24 @@ def test_app_model_round_trip(tmp_path: Path) -> None:
     for fa, fb in zip(app.run.history.frames, back.run.history.frames, strict=True):
         assert (fa.stage, fa.label, fa.eta_ref) == (fb.stage, fb.label, fb.eta_ref)
     assert back.display.to_dict() == app.display.to_dict()
-    np.testing.assert_array_equal(back.pins, app.pins)
+    np.testing.assert_array_equal(back.pins.as_array(), [[0, 1, 2], [1, 0, 7]])
+    assert [m.number for m in back.pins.markers()] == [1, 2]
     assert not back.unsaved
+
+
+def test_pins_that_do_not_fit_refuse_the_session_before_anything_changes(tmp_path) -> None:
+    from spfc_core.pins import PinError
+
+    app = _finished_app(tmp_path)
+    save_session(app, tmp_path / "a.spfc", fast_test_config())
+    session = read_session(tmp_path / "a.spfc")
+    session.pins = np.array([[0, 1, 2], [0, 1, 3]])  # the same part vertex pinned twice
+    (tmp_path / "other").mkdir()
+    other = _finished_app(tmp_path / "other")
+    before = other.problem.result
+    with pytest.raises(PinError, match="a.spfc"):
+        apply_session(other, session, tmp_path / "a.spfc")
+    assert other.problem.result is before and other.pins.as_array() is None
 
 
 def test_saving_during_a_run_is_refused(tmp_path: Path) -> None:

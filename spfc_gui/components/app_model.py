@@ -12,6 +12,7 @@ import numpy as np
 
 from .display_mode import DisplayModel
 from .picks import PickModel
+from .pins import PinsModel
 from .problem import ProblemModel
 from .run import RunModel
 
@@ -29,9 +30,9 @@ class AppModel:
     problem : ProblemModel
     run : RunModel
     picks : PickModel
+    pins : PinsModel
+        The user's pins (session files store them as an (n, 3) array).
     display : DisplayModel
-    pins : (n, 3) int64 ndarray or None
-        Pins (part, part vertex, full vertex), kept for session files.
     hints : (m, n_full) bool ndarray or None
         Region hints "part i is here", kept for session files.
     hints_null : (n_full,) bool ndarray or None
@@ -44,8 +45,8 @@ class AppModel:
         self.problem = problem if problem is not None else ProblemModel()
         self.run = RunModel()
         self.picks = PickModel(self.problem)
+        self.pins = PinsModel(self.problem)
         self.display = DisplayModel()
-        self.pins: np.ndarray | None = None
         self.hints: np.ndarray | None = None
         self.hints_null: np.ndarray | None = None
         self.unsaved = False
@@ -58,7 +59,8 @@ class AppModel:
     def _problem_changed(self, *_args) -> None:
         self.run.reset()
         self.picks.clear()
-        self.pins = self.hints = self.hints_null = None  # they index the old shapes
+        self.pins.reset()
+        self.hints = self.hints_null = None  # they index the old shapes
         if self.display.only_part is not None and self.display.only_part >= self.problem.n_parts:
             self.display.set_only_part(None)
 

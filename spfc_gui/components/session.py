@@ -18,6 +18,7 @@ import numpy as np
 
 from spfc_core import InputError
 from spfc_core.config import MatchConfig
+from spfc_core.pins import Pin, check_pins
 from spfc_core.session import Session, TimelineFrame, read_session, write_session
 
 from .app_model import AppModel
@@ -50,7 +51,7 @@ def session_of(app: AppModel, config: MatchConfig | None = None) -> Session:
         report=problem.report if has_eval else None,
         errors=[None if e is None else e.errors for e in evaluation] if has_eval else None,
         thresholds=problem.thresholds if has_eval else None,
-        pins=app.pins,
+        pins=app.pins.as_array(),
         hints=app.hints,
         hints_null=app.hints_null,
     )
@@ -116,6 +117,13 @@ def apply_session(app: AppModel, session: Session, source: str | Path = "session
     evaluation = _evaluation(session, source)
     history = _history(session)
     display = _checked_display(state.get("display"), len(session.parts), source)
+    if session.pins is not None:  # checked before anything changes (PinError is an InputError)
+        check_pins(
+            [Pin(int(a), int(b), int(c)) for a, b, c in session.pins],
+            session.full,
+            session.parts,
+            source=str(source),
+        )
     gt_paths = state.get("gt_paths")
     if not (isinstance(gt_paths, list) and len(gt_paths) == len(session.parts)):
         gt_paths = [None] * len(session.parts)
@@ -125,7 +133,8 @@ def apply_session(app: AppModel, session: Session, source: str | Path = "session
         if gt is not None:
             path = gt_paths[i] if isinstance(gt_paths[i], str) else gt.source
             problem.set_ground_truth(i, gt, path)
-    app.pins, app.hints, app.hints_null = session.pins, session.hints, session.hints_null
+    app.pins.restore(session.pins, source=str(source))
+    app.hints, app.hints_null = session.hints, session.hints_null
     if session.result is not None:
         thresholds = session.thresholds if session.report is not None else None
         problem.set_result(session.result, evaluation, thresholds, session.report)
