@@ -261,9 +261,11 @@ def main(argv: list[str] | None = None) -> int:
         return child(args.child)
 
     sys.path.insert(0, str(ROOT))
-    from spfc_core.bench import resolve_root_or_exit
+    sys.path.insert(0, str(ROOT / "benchmarks"))  # _common
     from spfc_core.datasets import Shrec16Partial, gt_image_region, make_multipart
     from spfc_core.evaluate import GeodesicEvaluator
+
+    from _common import resolve_root_or_exit
 
     ds = Shrec16Partial(resolve_root_or_exit("shrec16", args.data))
     workdir = Path(args.workdir)

@@ -34,19 +34,19 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # _common
 
-from spfc_core.bench import (  # noqa: E402
-    BenchSpec,
-    evaluator_for,
-    list_problems,
-    load_problem,
-    resolve_root_or_exit,
-)
+from spfc_core.bench import BenchSpec, evaluator_for, list_problems, load_problem  # noqa: E402
 from spfc_core.config import MatchConfig  # noqa: E402
-from spfc_core.evaluate import GeodesicEvaluator, summarize_errors  # noqa: E402
-from spfc_core.export import evaluate_result  # noqa: E402
+from spfc_core.evaluate import (  # noqa: E402
+    GeodesicEvaluator,
+    evaluate_result,
+    summarize_errors,
+)
 from spfc_core.pipeline import match  # noqa: E402
 from spfc_core.pointcloud import as_point_cloud  # noqa: E402
+
+from _common import resolve_root_or_exit  # noqa: E402
 
 CLASSES = ["cat", "centaur", "david", "dog", "horse", "michael", "victoria", "wolf"]
 VARIANTS = ("mesh", "clouds", "part-clouds")

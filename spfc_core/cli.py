@@ -120,7 +120,7 @@ class _Progress:
 
 
 def _config_from_args(args: argparse.Namespace):
-    from .config import MatchConfig
+    from .config import MIN_WORKING_VERTICES, MatchConfig
 
     cfg = MatchConfig.from_file(args.config) if getattr(args, "config", None) else MatchConfig()
     if getattr(args, "refine", None):
@@ -131,6 +131,14 @@ def _config_from_args(args: argparse.Namespace):
         if args.k < 1:
             raise InputError("--k", f"must be a positive number of eigenpairs, got {args.k}")
         cfg.solver.k = int(args.k)
+    if getattr(args, "working_vertices", None) is not None:
+        if args.working_vertices != 0 and args.working_vertices < MIN_WORKING_VERTICES:
+            raise InputError(
+                "--working-vertices",
+                f"must be 0 (match at input resolution) or at least {MIN_WORKING_VERTICES}, "
+                f"got {args.working_vertices}",
+            )
+        cfg.working_vertices = int(args.working_vertices)
     cfg.check()
     return cfg
 
@@ -440,6 +448,16 @@ def _add_run_options(p: argparse.ArgumentParser, refine_choices: tuple[str, ...]
         help="number of Laplacian eigenpairs per shape; overrides the config key solver.k "
         f"(default: the config's, {defaults.solver.k}); every shape needs at least N + 2 "
         "vertices",
+    )
+    p.add_argument(
+        "--working-vertices",
+        type=int,
+        default=None,
+        metavar="N",
+        help="working resolution for large inputs: a full shape with more vertices is matched "
+        "decimated to N vertices (parts to its density) and the results are carried back to "
+        "every input vertex; 0 = match at input resolution; overrides the config key "
+        f"working_vertices (default: the config's, {defaults.working_vertices})",
     )
 
 

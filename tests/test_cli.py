@@ -12,6 +12,7 @@ import pytest
 
 from spfc_core import InputError, MeshWarning, Shape, cli, evaluate, load_mesh
 from spfc_core import export as ex
+from spfc_core.config import MatchConfig
 from spfc_core.datasets import load_ground_truth, read_map
 from spfc_core.demo import demo_paths
 from spfc_core.evaluate import GeodesicEvaluator, gt_region, indicator_iou, summarize_errors
@@ -454,6 +455,22 @@ def test_k_option_sets_solver_k():
     bad = cli.build_parser().parse_args(["match", "a.off", "b.off", "-o", "out", "--k", "0"])
     with pytest.raises(InputError, match="--k: must be a positive"):
         cli._config_from_args(bad)
+
+
+def test_working_vertices_option_sets_the_working_resolution():
+    def config(*extra: str):
+        args = cli.build_parser().parse_args(["match", "a.off", "b.off", "-o", "out", *extra])
+        return cli._config_from_args(args)
+
+    assert config().working_vertices == MatchConfig().working_vertices  # the config's default
+    assert config("--working-vertices", "0").working_vertices == 0  # input resolution
+    assert config("--working-vertices", "25000").working_vertices == 25000
+    with pytest.raises(InputError, match="--working-vertices: must be 0 .* at least 1000, got 500"):
+        config("--working-vertices", "500")
+    help_text = cli.build_parser()._subparsers._group_actions[0].choices["match"].format_help()
+    assert "--working-vertices N" in help_text
+    assert "0 = match at input resolution" in " ".join(help_text.split())
+    assert f"config's, {MatchConfig().working_vertices}" in " ".join(help_text.split())
 
 
 def test_folder_with_other_files_refused_before_any_work(tmp_path, capsys, monkeypatch):
