@@ -670,15 +670,23 @@ def test_parameters_defaults_settings_and_reset(qapp, tmp_path) -> None:
     panel.editors["solver.hamiltonian.tau_factor"].setValue(4.5)
     panel.editors["refine.zoomout.k_end"].setValue(30)
     panel.editors["refine.method"].setCurrentText("icp")
+    assert panel.editors["working_vertices"].value() == defaults.working_vertices
+    panel.editors["working_vertices"].setValue(0)
+    assert panel.editors["working_vertices"].text() == "input resolution"
+    assert panel.config().working_vertices == 0
+    panel.editors["working_vertices"].setValue(25000)
     cfg = panel.config()
+    assert cfg.working_vertices == 25000
     assert (cfg.solver.k, cfg.solver.hamiltonian.tau_factor) == (60, 4.5)
     assert (cfg.refine.zoomout.k_end, cfg.refine.method) == (30, "icp")
     assert cfg.solver.z_maxiter == defaults.solver.z_maxiter  # other fields untouched
     settings.sync()
     again = ParametersPanel(QSettings(str(tmp_path / "p.ini"), QSettings.Format.IniFormat))
     assert again.value("solver.k") == 60 and again.value("refine.method") == "icp"
+    assert again.value("working_vertices") == 25000
     again.reset_button.click()
     assert again.value("solver.k") == defaults.solver.k
+    assert again.value("working_vertices") == defaults.working_vertices
     assert again.value("refine.zoomout.k_end") is None  # "auto"
     assert (
         ParametersPanel(QSettings(str(tmp_path / "p.ini"), QSettings.Format.IniFormat)).value(

@@ -54,6 +54,8 @@ class Param:
     step : float
     decimals : int
     tip : str
+    special : str
+        Text an ``int`` spin box shows at its minimum (e.g. what 0 means), or "".
     """
 
     path: str
@@ -64,6 +66,7 @@ class Param:
     step: float = 1
     decimals: int = 3
     tip: str = ""
+    special: str = ""
 
 
 PARAMS: tuple[Param, ...] = (
@@ -111,6 +114,18 @@ PARAMS: tuple[Param, ...] = (
         tip="Final part size (auto = estimated rank r)",
     ),
     Param("refine.method", "Refinement", "choice", tip="Point-map refinement method"),
+    Param(
+        "working_vertices",
+        "Working vertices",
+        "int",
+        0,
+        10_000_000,
+        1000,
+        tip="Large inputs: a full shape with more vertices is matched decimated to this many "
+        "(parts to its density) and the results are carried back to every input vertex; "
+        "0 = match at input resolution; otherwise at least 1000",
+        special="input resolution",
+    ),
 )
 
 
@@ -196,6 +211,8 @@ class ParametersPanel(QWidget):
             spin = QSpinBox(self)
             if p.kind == "int_or_auto":
                 spin.setSpecialValueText("auto")
+            elif p.special:
+                spin.setSpecialValueText(p.special)
         spin.setRange(p.lo, p.hi)
         spin.setSingleStep(p.step)
         spin.setKeyboardTracking(False)
