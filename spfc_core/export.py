@@ -18,12 +18,16 @@ Files written into ``outdir``
     ``p2p_<i>`` / ``p2p_solver_<i>`` (n_i,) int64, ``C_<i>`` (k, k), ``Q_<i>`` (k, r_i),
     ``eta`` (m + 1, n_full) float32 (row 0 = null segment, row i = part i), ``r`` (m,) int64,
     ``labels`` (n_full,) int64, ``scale`` (), ``full_vertex_ids`` (n_full,) and
-    ``part_vertex_ids_<i>`` (n_i,) (file index of every loaded vertex). Parts are numbered
-    ``i = 1 .. m`` like the labels.
+    ``part_vertex_ids_<i>`` (n_i,) (file index of every loaded vertex), ``full_file_to_vertex``
+    (n_full_file,) (loaded vertex of every vertex of the full shape's file, ``-1`` = removed:
+    ``eta[:, full_file_to_vertex]`` is per file vertex; :func:`read_result` gives it as
+    ``eta_file`` / ``labels_file``). Parts are numbered ``i = 1 .. m`` like the labels.
 ``segmentation.ply``
     The full shape (loaded vertices and faces) with a per-vertex ``label`` (0 = null, i = part
     i) and ``red``/``green``/``blue`` uchar colours; binary little-endian PLY that trimesh and
-    MeshLab read. See :func:`write_segmentation_ply` and :func:`read_segmentation_ply`.
+    MeshLab read. A point-cloud full shape is written per input point, in file order (merged
+    coincident points each get their twin's label). See :func:`write_segmentation_ply` and
+    :func:`read_segmentation_ply`.
 ``report.json``
     ``parameters`` (``MatchConfig.to_dict()``), ``versions``, ``timings`` (seconds per stage),
     ``parts`` (name, vertices, file) and, when ground truth is given, ``evaluation``
@@ -317,6 +321,9 @@ def write_segmentation_ply(
     -----
     Vertex element: ``float x, y, z``, ``int label``, ``uchar red, green, blue``; face
     element: ``list uchar int vertex_indices`` (none for a point cloud: a PLY point cloud).
+    A point cloud is written per point of its file, in file order, when every file point was
+    kept (the readers only merge coincident points: each copy gets its twin's label and
+    colour), so the PLY lines up with the input cloud.
     """
     lab = np.asarray(labels)
     n = full.n_vertices
@@ -326,6 +333,11 @@ def write_segmentation_ply(
         rgb = _as_uint8_colors(np.asarray(colors))
     else:
         rgb = label_colors(lab, colors)
+    points = full.vertices
+    table = full.file_to_vertex
+    if full.is_point_cloud and len(table) and np.all(table >= 0):
+        points, lab, rgb = points[table], lab[table], rgb[table]
+        n = len(table)
     header = (
         "ply\nformat binary_little_endian 1.0\ncomment written by spfc\n"
         f"element vertex {n}\nproperty float x\nproperty float y\nproperty float z\n"
@@ -350,7 +362,7 @@ def write_segmentation_ply(
     )
     vert = np.empty(n, dtype=vdt)
     for j, c in enumerate("xyz"):
-        vert[c] = full.vertices[:, j]
+        vert[c] = points[:, j]
     vert["label"] = lab
     vert["red"], vert["green"], vert["blue"] = rgb[:, 0], rgb[:, 1], rgb[:, 2]
     fdt = np.dtype([("n", "u1"), ("v", "<i4", (3,))])
@@ -447,6 +459,7 @@ def _result_arrays(full: Shape, parts: Sequence[Shape], result: MatchResult) -> 
         "r": np.array([int(pr.r) for pr in result.parts], dtype=np.int64),
         "scale": np.float64(result.scale),
         "full_vertex_ids": np.asarray(full.vertex_ids, dtype=np.int64),
+        "full_file_to_vertex": np.asarray(full.file_to_vertex, dtype=np.int64),
     }
     for i, (part, pr) in enumerate(zip(parts, result.parts, strict=True), start=1):
         arrays[f"p2p_{i}"] = np.asarray(pr.p2p, dtype=np.int64)
@@ -465,7 +478,10 @@ def read_result(path: str | Path) -> dict[str, Any]:
     dict
         ``part_names`` (list of str), ``p2p`` / ``p2p_solver`` / ``C`` / ``Q`` /
         ``part_vertex_ids`` (lists over parts), ``eta`` (m + 1, n_full), ``r`` (m,),
-        ``labels`` (n_full,), ``scale`` (float), ``full_vertex_ids``.
+        ``labels`` (n_full,), ``scale`` (float), ``full_vertex_ids``, and per vertex of the
+        full shape's file (when the file records ``full_file_to_vertex``): ``eta_file``
+        (m + 1, n_full_file) (NaN for removed vertices) and ``labels_file`` (n_full_file,)
+        (``-1`` for removed vertices).
 
     Raises
     ------
@@ -490,6 +506,12 @@ def read_result(path: str | Path) -> dict[str, Any]:
         }
         for key in ("p2p", "p2p_solver", "C", "Q", "part_vertex_ids"):
             out[key] = [data[f"{key}_{i}"] for i in range(1, m + 1)]
+        if "full_file_to_vertex" in data:
+            table = data["full_file_to_vertex"]
+            kept = table >= 0
+            rows = np.clip(table, 0, None)
+            out["eta_file"] = np.where(kept[None], data["eta"][:, rows], np.nan)
+            out["labels_file"] = np.where(kept, data["labels"][rows], -1)
     except KeyError as exc:
         raise InputError(p, f"not an spfc result file: array {exc} is missing") from None
     return out

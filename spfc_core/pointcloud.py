@@ -274,24 +274,34 @@ def validate_points(
     return pts, nrm / length[:, None]
 
 
-def unique_points(points: NDArray, source: str = "<array>") -> IntArray:
-    """Indices of the first occurrence of every distinct point, ascending.
+def unique_points(points: NDArray, source: str = "<array>") -> tuple[IntArray, IntArray]:
+    """Merge coincident points: the first occurrence of every distinct point is kept.
 
     Coincident points get no area in the point-cloud Laplacian, so they are merged; a
-    :class:`MeshWarning` says how many. The removed copies are file points the loader removed:
-    their rows in a ``.map`` are ``-1``, as for unreferenced mesh vertices.
+    :class:`MeshWarning` says how many. Every copy keeps its twin's results: the exports are
+    per input point (``Shape.file_to_vertex`` maps each copy to the kept point).
+
+    Returns
+    -------
+    keep : (n_unique,) int64 ndarray
+        Index of the first occurrence of every distinct point, ascending.
+    inverse : (n,) int64 ndarray
+        Row in ``keep`` of every input point (its own or its twin's).
     """
     pts = np.asarray(points, dtype=np.float64)
-    _, first = np.unique(pts, axis=0, return_index=True)
-    first = np.sort(first).astype(np.int64)
-    if len(first) < len(pts):
+    _, first, inverse = np.unique(pts, axis=0, return_index=True, return_inverse=True)
+    order = np.argsort(first)
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    keep = first[order].astype(np.int64)
+    if len(keep) < len(pts):
         warnings.warn(
-            f"{source}: merged {len(pts) - len(first)} coincident points (each kept once; the "
-            "removed copies get -1 in .map files)",
+            f"{source}: merged {len(pts) - len(keep)} coincident points (each kept once; the "
+            "copies get their twin's match, indicator and label in the exports)",
             MeshWarning,
             stacklevel=3,
         )
-    return first
+    return keep, rank[np.ravel(inverse)].astype(np.int64)
 
 
 def point_cloud_shape(
@@ -311,12 +321,12 @@ def point_cloud_shape(
     Notes
     -----
     Coincident points are merged (:func:`unique_points`); ``vertex_ids`` gives the file index
-    of every kept point.
+    of every kept point and ``file_to_vertex`` the kept point of every file point.
     """
     from .mesh import Shape
 
     pts, nrm = validate_points(points, normals, source)
-    keep = unique_points(pts, source)
+    keep, inverse = unique_points(pts, source)
     if len(keep) < MIN_POINTS:
         raise MeshError(source, f"point cloud has only {len(keep)} distinct points")
     return Shape(
@@ -326,6 +336,7 @@ def point_cloud_shape(
         source=source,
         vertex_ids=keep,
         n_source_vertices=len(pts),
+        file_to_vertex=inverse,
         point_normals=None if nrm is None else nrm[keep],
     )
 
@@ -333,11 +344,13 @@ def point_cloud_shape(
 def as_point_cloud(shape, name: str | None = None):
     """The vertices of a mesh as a point cloud (faces dropped; same order and file ids).
 
-    Coincident vertices (seams of generated meshes) are merged, see :func:`unique_points`.
+    Coincident vertices (seams of generated meshes) are merged, see :func:`unique_points`;
+    every file vertex of the mesh keeps a point (its own or its twin's).
     """
     from .mesh import Shape
 
-    keep = unique_points(shape.vertices, shape.source)
+    keep, inverse = unique_points(shape.vertices, shape.source)
+    mesh_vertex = shape.file_to_vertex
     return Shape(
         shape.vertices[keep],
         np.zeros((0, 3), dtype=np.int64),
@@ -345,6 +358,7 @@ def as_point_cloud(shape, name: str | None = None):
         source=shape.source,
         vertex_ids=shape.vertex_ids[keep],
         n_source_vertices=shape.n_source_vertices,
+        file_to_vertex=np.where(mesh_vertex >= 0, inverse[np.clip(mesh_vertex, 0, None)], -1),
     )
 
 

@@ -14,17 +14,19 @@ from hypothesis import strategies as st
 
 from spfc_core import load_mesh
 from spfc_core import pointcloud as pc
+from spfc_core.config import MatchConfig
 from spfc_core.datasets import GroundTruth, make_multipart
 from spfc_core.errors import MeshError, MeshWarning
 from spfc_core.evaluate import GeodesicEvaluator, summarize_errors
 from spfc_core.export import (
     export_result,
     map_in_file_indices,
+    read_result,
     read_segmentation_ply,
     write_segmentation_ply,
 )
 from spfc_core.mesh import Shape
-from spfc_core.pipeline import fast_test_config, match
+from spfc_core.pipeline import MatchResult, PartResult, fast_test_config, match
 from spfc_core.segmentation import MumfordShah
 
 from .meshgen import grid
@@ -186,13 +188,57 @@ def test_pickled_npy_is_refused(tmp_path):
 def test_coincident_points_are_merged_with_a_warning(tmp_path, sphere_points):
     pts, _ = sphere_points
     path = tmp_path / "twice.xyz"
-    write_lines(path, np.vstack([pts, pts[:10]]))
+    twins = np.arange(10) * 7  # file points copied at the end of the file
+    write_lines(path, np.vstack([pts, pts[twins]]))
     with pytest.warns(MeshWarning, match="merged 10 coincident points"):
         shape = load_mesh(path)
     assert shape.n_vertices == len(pts) and shape.n_source_vertices == len(pts) + 10
     np.testing.assert_array_equal(shape.vertex_ids, np.arange(len(pts)))
-    rows = map_in_file_indices(shape, shape, np.arange(shape.n_vertices))
-    assert len(rows) == len(pts) + 10 and np.all(rows[len(pts) :] == -1)
+    np.testing.assert_array_equal(shape.file_to_vertex, np.r_[np.arange(len(pts)), twins])
+    # every copy gets its twin's match
+    p2p = np.arange(shape.n_vertices)[::-1].copy()
+    rows = map_in_file_indices(shape, shape, p2p)
+    assert len(rows) == len(pts) + 10
+    np.testing.assert_array_equal(rows[len(pts) :], rows[twins])
+    assert np.all(rows >= 0)
+
+
+def test_duplicate_points_get_their_twins_results_in_every_export(tmp_path):
+    """A cloud full shape and a cloud part with copied points: .map, segmentation.ply and
+    result.npz are per input point, each copy with its twin's match, indicator and label."""
+    rng = np.random.default_rng(3)
+    pts = fibonacci_sphere(400) + 1e-3 * rng.standard_normal((400, 3))
+    full_twins, part_twins = np.array([5, 17, 300]), np.array([2, 40])
+    cap = np.flatnonzero(pts[:, 2] > 0.3)
+    write_lines(tmp_path / "full.xyz", np.vstack([pts, pts[full_twins]]))
+    write_lines(tmp_path / "cap.xyz", np.vstack([pts[cap], pts[cap][part_twins]]))
+    with pytest.warns(MeshWarning, match="coincident points"):
+        full = load_mesh(tmp_path / "full.xyz")
+    with pytest.warns(MeshWarning, match="coincident points"):
+        part = load_mesh(tmp_path / "cap.xyz")
+    assert (full.n_vertices, part.n_vertices) == (400, len(cap))
+    p2p = cap[::-1].copy()  # any map; the copies must repeat their twin's row
+    eta = np.zeros((2, 400), np.float32)
+    eta[1, cap] = 1.0
+    eta[0] = 1.0 - eta[1]
+    result = MatchResult(
+        parts=[PartResult("cap", p2p, p2p.copy(), eta[1], np.eye(4), np.eye(4)[:, :2], 2)],
+        eta_null=eta[0],
+        labels=np.argmax(eta, 0),
+        config=MatchConfig(),
+    )
+    files = export_result(tmp_path / "out", full, [part], result)
+    rows = np.loadtxt(files["map_1"], dtype=np.int64)
+    assert len(rows) == len(cap) + 2
+    np.testing.assert_array_equal(rows[: len(cap)], p2p)
+    np.testing.assert_array_equal(rows[len(cap) :], p2p[part_twins])
+    verts, _, labels, _ = read_segmentation_ply(files["segmentation"])
+    assert len(verts) == 403 and len(labels) == 403  # one per input point, file order
+    np.testing.assert_allclose(verts, np.vstack([pts, pts[full_twins]]), atol=1e-6)
+    np.testing.assert_array_equal(labels, np.r_[result.labels, result.labels[full_twins]])
+    saved = read_result(files["result"])
+    np.testing.assert_array_equal(saved["eta_file"], np.c_[eta, eta[:, full_twins]])
+    np.testing.assert_array_equal(saved["labels_file"], labels)
 
 
 def test_unusable_file_normals_warn_and_are_estimated(tmp_path, sphere_points):
