@@ -4,7 +4,8 @@ Usage::
 
     SPFC_DATA=/work/shared/data OMP_NUM_THREADS=1 python benchmarks/bench_large.py \\
         [--data DATA] [--names cuts_david_shape_1,cuts_cat_shape_1] [--splits 1,2,3,4,5] \\
-        [--parts 3] [--workdir /tmp/large/bench] [--out /tmp/large/bench.json]
+        [--sizes 30000,100000,200000] [--parts 3] [--workdir /tmp/large/bench] \\
+        [--out /tmp/large/bench.json]
 
 Problem: a SHREC'16 cuts partial (development split) cut into ``--parts`` pieces by
 :func:`spfc_core.datasets.make_multipart` (seed 0) against its 10k null shape: the native
@@ -14,6 +15,13 @@ problem. Large versions: the null shape and every part are split uniformly, each
 subdivided mesh are the original ones, so the ground truth carries over: an original part
 vertex keeps its own; a new vertex takes the ground truth of the original vertex with the
 largest barycentric weight. The meshes are written as OFF files into ``--workdir``.
+
+``--sizes N,...`` (instead of ``--splits``) makes full shapes of exactly about N vertices: the
+null shape split with ``s = ceil(sqrt(N / n))`` and then decimated to N (the library's
+:func:`spfc_core.resolution.decimate`); its vertices are projected onto the null shape for the
+barycentric weights of the evaluation. The parts are split with ``s = round(sqrt(N / n))``
+(30k → parts split 2 × 2, 100k → 3 × 3, i.e. 10–30k-vertex parts, 200k → 4 × 4), not decimated,
+so their first vertices stay the original ones.
 
 Every run is a fresh child process (``--child``) that loads the OFF files, runs
 ``match(full, parts, MatchConfig())`` (defaults: ``working_vertices = 10000``) and writes its
@@ -139,6 +147,32 @@ def split_uniform(vertices: np.ndarray, faces: np.ndarray, s: int):
     return W @ v, F, W
 
 
+def full_of_size(full, n_target: int):
+    """The null shape at about ``n_target`` vertices: split, then decimated (``--sizes``).
+
+    Returns
+    -------
+    V, F : vertices and faces of the new full shape
+    W : (n', n) sparse CSR matrix
+        Barycentric weights of every new vertex on the null shape (closest point).
+    """
+    from spfc_core.mesh import Shape
+    from spfc_core.resolution import decimate, surface_projection
+
+    s = int(np.ceil(np.sqrt(n_target / full.n_vertices)))
+    V, F, _ = split_uniform(full.vertices, full.faces, s)
+    fine = Shape.from_arrays(V, F, name=full.name, warn_topology=False)
+    reduced, problems = decimate(fine, n_target)
+    if reduced is None:
+        raise SystemExit(f"cannot decimate the {len(V)}-vertex split to {n_target}: {problems}")
+    tri, bary = surface_projection(reduced.vertices, full)
+    rows = np.repeat(np.arange(reduced.n_vertices), 3)
+    W = sp.csr_matrix(
+        (bary.ravel(), (rows, full.faces[tri].ravel())), shape=(reduced.n_vertices, full.n_vertices)
+    )
+    return np.asarray(reduced.vertices), np.asarray(reduced.faces), W
+
+
 def write_off(path: Path, vertices: np.ndarray, faces: np.ndarray) -> None:
     with open(path, "w") as fh:
         fh.write(f"OFF\n{len(vertices)} {len(faces)} 0\n")
@@ -252,6 +286,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--data", help="folder holding shrec16_partial_train/ (default $SPFC_DATA)")
     ap.add_argument("--names", default="cuts_david_shape_1", help="comma-separated partials")
     ap.add_argument("--splits", default="1,2,3,4,5", help="subdivision factors s (1 = native)")
+    ap.add_argument(
+        "--sizes",
+        default=None,
+        help="full-shape vertex counts instead of --splits (e.g. 30000,100000,200000; the "
+        "native problem is run first unless --skip-native)",
+    )
+    ap.add_argument(
+        "--skip-native", action="store_true", help="with --sizes: do not run the native problem"
+    )
     ap.add_argument("--parts", type=int, default=3, help="parts per problem (make_multipart)")
     ap.add_argument("--workdir", default="/tmp/large/bench", help="subdivided meshes, results")
     ap.add_argument("--out", help="JSON with every measurement")
@@ -270,7 +313,11 @@ def main(argv: list[str] | None = None) -> int:
     ds = Shrec16Partial(resolve_root_or_exit("shrec16", args.data))
     workdir = Path(args.workdir)
     workdir.mkdir(parents=True, exist_ok=True)
-    splits = [int(s) for s in args.splits.split(",")]
+    if args.sizes:
+        # negative: a target size
+        splits = [1] * (not args.skip_native) + [-int(n) for n in args.sizes.split(",")]
+    else:
+        splits = [int(s) for s in args.splits.split(",")]
     rows = []
     print(f"machine: {platform.node()}, {os.cpu_count()} CPUs; load {os.getloadavg()}", flush=True)
     header = (
@@ -286,13 +333,19 @@ def main(argv: list[str] | None = None) -> int:
         gt_masks = [gt_image_region(problem.full, g.vertex_map) for g in problem.gts]
         for s in splits:
             variants = [("native", 0)] if s == 1 else [("working", 10000)]
-            V, F, W_full = split_uniform(problem.full.vertices, problem.full.faces, s)
-            tag = f"{name}_s{s}"
+            if s < 0:
+                V, F, W_full = full_of_size(problem.full, -s)
+                s_part = max(1, round(np.sqrt(-s / problem.full.n_vertices)))
+                tag = f"{name}_n{-s}"
+            else:
+                V, F, W_full = split_uniform(problem.full.vertices, problem.full.faces, s)
+                s_part = s
+                tag = f"{name}_s{s}"
             files = {"full": str(workdir / f"{tag}_full.off"), "parts": []}
             write_off(Path(files["full"]), V, F)
             W_parts = []
             for i, part in enumerate(problem.parts):
-                Vp, Fp, Wp = split_uniform(part.vertices, part.faces, s)
+                Vp, Fp, Wp = split_uniform(part.vertices, part.faces, s_part)
                 W_parts.append(Wp)
                 path = workdir / f"{tag}_part{i + 1}.off"
                 write_off(path, Vp, Fp)
