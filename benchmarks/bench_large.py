@@ -16,10 +16,10 @@ subdivided mesh are the original ones, so the ground truth carries over: an orig
 vertex keeps its own; a new vertex takes the ground truth of the original vertex with the
 largest barycentric weight. The meshes are written as OFF files into ``--workdir``.
 
-``--sizes N,...`` (instead of ``--splits``) makes full shapes of exactly about N vertices: the
-null shape split with ``s = ceil(sqrt(N / n))`` and then decimated to N (the library's
-:func:`spfc_core.resolution.decimate`); its vertices are projected onto the null shape for the
-barycentric weights of the evaluation. The parts are split with ``s = round(sqrt(N / n))``
+``--sizes N,...`` (instead of ``--splits``) makes full shapes of about N vertices: the null
+shape decimated to N / s² vertices (the library's :func:`spfc_core.resolution.decimate`,
+``s = ceil(sqrt(N / n))``), then split s × s; the decimated vertices are projected onto the
+null shape for the barycentric weights of the evaluation. The parts are split with ``s = round(sqrt(N / n))``
 (30k → parts split 2 × 2, 100k → 3 × 3, i.e. 10–30k-vertex parts, 200k → 4 × 4), not decimated,
 so their first vertices stay the original ones.
 
@@ -148,29 +148,30 @@ def split_uniform(vertices: np.ndarray, faces: np.ndarray, s: int):
 
 
 def full_of_size(full, n_target: int):
-    """The null shape at about ``n_target`` vertices: split, then decimated (``--sizes``).
+    """The null shape at about ``n_target`` vertices (``--sizes``): decimated to
+    ``n_target / s²`` vertices (:func:`spfc_core.resolution.decimate`, ``s = ceil(sqrt(n_target
+    / n))``), then every triangle split ``s × s``.
 
     Returns
     -------
     V, F : vertices and faces of the new full shape
     W : (n', n) sparse CSR matrix
-        Barycentric weights of every new vertex on the null shape (closest point).
+        Barycentric weights of every new vertex on the null shape (split weights composed with
+        the closest-point projection of the decimated vertices onto the null shape).
     """
-    from spfc_core.mesh import Shape
     from spfc_core.resolution import decimate, surface_projection
 
     s = int(np.ceil(np.sqrt(n_target / full.n_vertices)))
-    V, F, _ = split_uniform(full.vertices, full.faces, s)
-    fine = Shape.from_arrays(V, F, name=full.name, warn_topology=False)
-    reduced, problems = decimate(fine, n_target)
-    if reduced is None:
-        raise SystemExit(f"cannot decimate the {len(V)}-vertex split to {n_target}: {problems}")
-    tri, bary = surface_projection(reduced.vertices, full)
-    rows = np.repeat(np.arange(reduced.n_vertices), 3)
-    W = sp.csr_matrix(
-        (bary.ravel(), (rows, full.faces[tri].ravel())), shape=(reduced.n_vertices, full.n_vertices)
+    base, problems = decimate(full, round(n_target / s**2))
+    if base is None:
+        raise SystemExit(f"cannot decimate the null shape to {n_target / s**2:.0f}: {problems}")
+    tri, bary = surface_projection(base.vertices, full)
+    rows = np.repeat(np.arange(base.n_vertices), 3)
+    W_base = sp.csr_matrix(
+        (bary.ravel(), (rows, full.faces[tri].ravel())), shape=(base.n_vertices, full.n_vertices)
     )
-    return np.asarray(reduced.vertices), np.asarray(reduced.faces), W
+    V, F, W_split = split_uniform(base.vertices, base.faces, s)
+    return V, F, (W_split @ W_base).tocsr()
 
 
 def write_off(path: Path, vertices: np.ndarray, faces: np.ndarray) -> None:

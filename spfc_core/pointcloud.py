@@ -12,7 +12,10 @@ A point cloud is a :class:`~spfc_core.mesh.Shape` with no faces (``faces`` of sh
   over a minimum spanning tree of the Riemannian (k-NN) graph with weights ``1 - |n_i · n_j|``
   (Hoppe et al. 1992), then per connected component flipped to point away from the component's
   centroid ("outward" for closed, roughly star-shaped surfaces). Normals stored in the file are
-  used as given.
+  used as given. An open part has no outside: its centroid test can point its normals inwards
+  as a whole (2 of the 24 pieces of the SHREC'16 dev m = 3 problems on shape_1: cat piece 3,
+  david piece 1), and a flipped normal field gives other SHOT descriptors. So the solver gives a part cloud with estimated normals
+  the sign whose descriptors agree with the full shape's (:func:`part_shot_oriented`).
 * **Adjacency**: the symmetrised k-NN graph (:data:`GRAPH_NEIGHBORS` neighbours).
 * **Boundary**: a point is on the boundary when the largest angular gap between its neighbours,
   projected to its tangent plane, exceeds :data:`BOUNDARY_GAP` (see :func:`detect_boundary`).
@@ -57,6 +60,9 @@ BOUNDARY_GAP = 0.75 * math.pi
 MIN_BOUNDARY_GROUP = 4
 #: Neighbours of the robust Laplacian's local triangulations (the library's default).
 LAPLACIAN_NEIGHBORS = 30
+#: Part points whose descriptors are compared with the full shape's to choose the sign of the
+#: part's estimated normals (:func:`part_shot_oriented`).
+SIGN_SAMPLE = 500
 #: Fewest points a cloud may have.
 MIN_POINTS = 16
 
@@ -474,6 +480,62 @@ def orient_normals(points: NDArray, normals: NDArray, k: int = NORMAL_NEIGHBORS)
 def estimate_normals(points: NDArray, k: int = NORMAL_NEIGHBORS) -> FloatArray:
     """(n, 3) PCA normals over k-NN, consistently oriented (see :func:`orient_normals`)."""
     return orient_normals(points, pca_normals(points, k), k)
+
+
+def descriptor_agreement(part_descr: NDArray, full_descr: NDArray) -> float:
+    """Mean over part rows of the best cosine similarity with a full-shape row.
+
+    Parameters
+    ----------
+    part_descr : (p, d) ndarray
+    full_descr : (n, d) ndarray
+        Unit-norm rows (SHOT); zero rows count as 0.
+    """
+    full = np.asarray(full_descr, dtype=np.float32)
+    best = np.concatenate(
+        [
+            (np.asarray(chunk, dtype=np.float32) @ full.T).max(axis=1)
+            for chunk in np.array_split(part_descr, max(1, len(part_descr) // 256))
+        ]
+    )
+    return float(best.mean())
+
+
+def part_shot_oriented(part, full_descr: NDArray, **shot_kwargs) -> FloatArray:
+    """SHOT descriptors of a part, with the sign of its normals resolved against the full shape.
+
+    A part cloud's estimated normals are consistent but their global sign is a guess (the
+    centroid test of :func:`orient_normals` has no outside to go by on an open piece). SHOT is
+    not sign-invariant, so both signs are tried and the one whose descriptors agree better
+    with the full shape's (:func:`descriptor_agreement` on :data:`SIGN_SAMPLE` evenly spaced
+    points) is kept. Meshes and clouds with normals from their file are computed as given.
+
+    Parameters
+    ----------
+    part : Shape
+    full_descr : (n, d) ndarray
+        SHOT of the full shape, same parameters.
+    **shot_kwargs
+        Passed to :func:`spfc_core.descriptors.shot` (``radius``, ``n_bins``, ``variant``).
+
+    Returns
+    -------
+    (n_part, d) ndarray
+    """
+    from .descriptors import shot
+
+    if not part.is_point_cloud or part.point_normals is not None:
+        return shot(part, **shot_kwargs)
+    normals = np.asarray(part.vertex_normals)
+    sample = np.unique(np.linspace(0, part.n_vertices - 1, SIGN_SAMPLE).astype(np.int64))
+    best, best_score = None, -np.inf
+    for sign in (1.0, -1.0):
+        descr = shot(part, normals=sign * normals, **shot_kwargs)
+        score = descriptor_agreement(descr[sample], full_descr)
+        log.debug("%s: normals x %+g, descriptor agreement %.4f", part.source, sign, score)
+        if score > best_score:
+            best, best_score = descr, score
+    return best
 
 
 def largest_angular_gap(

@@ -149,11 +149,14 @@ def compute_descriptors(
     F : list of (n_i, d) ndarray
     """
     from . import descriptors as dsc
+    from .pointcloud import part_shot_oriented
 
     if cfg.kind == "shot":
         radius = dsc.shot_radius(full, cfg.shot_radius)
         kw = dict(radius=radius, n_bins=cfg.shot_bins, variant=cfg.shot_variant)
-        return dsc.shot(full, **kw), [dsc.shot(p, **kw) for p in parts]
+        g = dsc.shot(full, **kw)
+        # a part cloud's normal sign is chosen where its descriptors agree with the full's
+        return g, [part_shot_oriented(p, g, **kw) for p in parts]
     if cfg.kind == "wks":
         energies, sigma = dsc.wks_energies(evals_full, cfg.wks_energies)
         g = dsc.wks(evals_full, evecs_full, energies=energies, sigma=sigma)

@@ -29,7 +29,7 @@ from spfc_core.mesh import Shape
 from spfc_core.pipeline import MatchResult, PartResult, fast_test_config, match
 from spfc_core.segmentation import MumfordShah
 
-from .meshgen import grid
+from .meshgen import grid, icosphere
 
 
 def fibonacci_sphere(n: int = 2000, radius: float = 1.0) -> np.ndarray:
@@ -492,3 +492,47 @@ def test_cloud_readers_on_corrupted_files_raise_only_mesh_error(
             assert str(path) in str(exc)
             return
     assert shape.n_vertices >= pc.MIN_POINTS and np.isfinite(shape.vertices).all()
+
+
+# ---- normal sign of a part cloud -----------------------------------------------------------
+
+
+def dented_blob() -> tuple[Shape, Shape]:
+    """An ellipsoid with a deep dent, and the dent as an open piece (a bowl, 251 vertices)."""
+    sphere = icosphere(4)
+    v = np.asarray(sphere.vertices) * [1.3, 1.0, 0.8]
+    r = np.linalg.norm(v - [0.0, 0.0, 0.8], axis=1)
+    v = v - 0.45 * np.exp(-((r / 0.45) ** 2))[:, None] * v / np.linalg.norm(v, axis=1)[:, None]
+    mesh = Shape.from_arrays(v, sphere.faces, name="blob")
+    return mesh, mesh.submesh(r < 0.7, name="dent")[0]
+
+
+def test_part_cloud_normals_get_the_sign_whose_descriptors_agree_with_the_full_shape():
+    """The centroid test points a bowl-shaped part's normals inwards as a whole; the solver's
+    SHOT of the part must use the sign that matches the full shape (the outward one)."""
+    from spfc_core import descriptors as dsc
+    from spfc_core.mesh import normalize_together
+    from spfc_core.solver import compute_descriptors
+
+    mesh, dent = dented_blob()
+    full, (part,), _ = normalize_together(pc.as_point_cloud(mesh), [pc.as_point_cloud(dent)])
+    # premise: the estimate is flipped as a whole on the part, right on the closed full shape
+    assert np.mean(np.einsum("ij,ij->i", part.vertex_normals, dent.vertex_normals)) < -0.9
+    assert np.mean(np.einsum("ij,ij->i", full.vertex_normals, mesh.vertex_normals)) > 0.9
+    cfg = MatchConfig().solver.descriptors
+    assert cfg.kind == "shot"
+    G, (F,) = compute_descriptors(full, [part], cfg, None, None, None)
+    kw = dict(
+        radius=dsc.shot_radius(full, cfg.shot_radius),
+        n_bins=cfg.shot_bins,
+        variant=cfg.shot_variant,
+    )
+    outward = dsc.shot(part, normals=-np.asarray(part.vertex_normals), **kw)
+    np.testing.assert_allclose(F, outward)
+    assert pc.descriptor_agreement(outward, G) > pc.descriptor_agreement(dsc.shot(part, **kw), G)
+    # meshes, and clouds whose file gave normals, are computed as given
+    _, (F_mesh,) = compute_descriptors(full, [dent], cfg, None, None, None)
+    np.testing.assert_allclose(F_mesh, dsc.shot(dent, **kw))
+    given = Shape(part.vertices, part.faces, point_normals=part.vertex_normals)
+    _, (F_given,) = compute_descriptors(full, [given], cfg, None, None, None)
+    np.testing.assert_allclose(F_given, dsc.shot(given, **kw))
