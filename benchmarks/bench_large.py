@@ -17,9 +17,9 @@ vertex keeps its own; a new vertex takes the ground truth of the original vertex
 largest barycentric weight. The meshes are written as OFF files into ``--workdir``.
 
 ``--sizes N,...`` (instead of ``--splits``) makes full shapes of about N vertices: the null
-shape decimated to N / s² vertices (the library's :func:`spfc_core.resolution.decimate`,
-``s = ceil(sqrt(N / n))``), then split s × s; the decimated vertices are projected onto the
-null shape for the barycentric weights of the evaluation. The parts are split with ``s = round(sqrt(N / n))``
+shape decimated to N / s² vertices (fast-simplification, ``s = ceil(sqrt(N / n))``), then split
+s × s; the decimated vertices are projected onto the null shape for the barycentric weights of
+the evaluation. The parts are split with ``s = round(sqrt(N / n))``
 (30k → parts split 2 × 2, 100k → 3 × 3, i.e. 10–30k-vertex parts, 200k → 4 × 4), not decimated,
 so their first vertices stay the original ones.
 
@@ -159,12 +159,29 @@ def full_of_size(full, n_target: int):
         Barycentric weights of every new vertex on the null shape (split weights composed with
         the closest-point projection of the decimated vertices onto the null shape).
     """
-    from spfc_core.resolution import decimate, surface_projection
+    import fast_simplification
+
+    from spfc_core.mesh import Shape
+    from spfc_core.resolution import surface_projection, working_mesh_problems
 
     s = int(np.ceil(np.sqrt(n_target / full.n_vertices)))
-    base, problems = decimate(full, round(n_target / s**2))
-    if base is None:
-        raise SystemExit(f"cannot decimate the null shape to {n_target / s**2:.0f}: {problems}")
+    n_base = round(n_target / s**2)
+    for agg in (3, 5, 7, 9):  # the library's order: gentlest first, until near the target
+        v, f = fast_simplification.simplify(
+            np.array(full.vertices, dtype=np.float64, order="C"),
+            np.array(full.faces, dtype=np.int64, order="C"),
+            target_count=round(full.n_faces * n_base / full.n_vertices),
+            agg=agg,
+        )
+        if len(v) <= 1.02 * n_base:
+            break
+    base = Shape.from_arrays(v, f, name=full.name, warn_topology=False)
+    # the null shapes' few tiny holes may close: a benchmark shape, so only defects count
+    problems = [
+        p for p in working_mesh_problems(full, base) if "boundary" not in p and "Euler" not in p
+    ]
+    if problems:
+        raise SystemExit(f"cannot decimate the null shape to {n_base}: {problems}")
     tri, bary = surface_projection(base.vertices, full)
     rows = np.repeat(np.arange(base.n_vertices), 3)
     W_base = sp.csr_matrix(

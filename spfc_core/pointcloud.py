@@ -14,8 +14,9 @@ A point cloud is a :class:`~spfc_core.mesh.Shape` with no faces (``faces`` of sh
   centroid ("outward" for closed, roughly star-shaped surfaces). Normals stored in the file are
   used as given. An open part has no outside: its centroid test can point its normals inwards
   as a whole (2 of the 24 pieces of the SHREC'16 dev m = 3 problems on shape_1: cat piece 3,
-  david piece 1), and a flipped normal field gives other SHOT descriptors. So the solver gives a part cloud with estimated normals
-  the sign whose descriptors agree with the full shape's (:func:`part_shot_oriented`).
+  david piece 1), and a flipped normal field gives other SHOT descriptors. So the solver gives
+  a part cloud with estimated normals the sign whose descriptors agree with the full shape's
+  (:func:`part_shot_oriented`).
 * **Adjacency**: the symmetrised k-NN graph (:data:`GRAPH_NEIGHBORS` neighbours).
 * **Boundary**: a point is on the boundary when the largest angular gap between its neighbours,
   projected to its tangent plane, exceeds :data:`BOUNDARY_GAP` (see :func:`detect_boundary`).
