@@ -31,8 +31,11 @@ characteristic as the input, the area within 5 %, the working boundary on the in
 one (a part's boundary sets its Dirichlet spectrum; the coarser polyline cuts sharp corners,
 by about one working edge on SHREC'16 cuts). Exactly collinear input vertices (e.g. a flat
 subdivision) make the collapse leave zero-area triangles, so the input is jittered by 1e-3 of
-its mean edge length first (1e-2 on a second attempt); a mesh that still fails is matched at
-input resolution with a warning.
+its mean edge length first (1e-2 on a second attempt). A mesh that still fails is decimated to
+1.5x and then 2.25x its working size (:func:`decimate_valid`: a finer working mesh cuts the
+boundary's corners less, and a part left at input resolution beside a decimated full shape is
+many times denser than it, which can make the whole match fail); only a mesh that fails at
+every size is matched at input resolution, with a warning.
 """
 
 from __future__ import annotations
@@ -77,6 +80,8 @@ _AGGRESSIVENESS = (3, 5, 7)
 _MAX_OVERSHOOT = 1.25
 #: Jitter of the decimation attempts, in units of the input's mean edge length.
 _JITTER = (1e-3, 1e-2)
+#: Working sizes tried, as multiples of the first, when a decimation fails the checks.
+_SIZE_GROWTH = (1.0, 1.5, 2.25)
 #: Nearest working vertices whose incident triangles are the projection candidates.
 _PROJECTION_NEIGHBOURS = 2
 #: Points per chunk of the projection (bounds the candidate arrays to some 50 MB).
@@ -245,6 +250,37 @@ def decimate(shape: Shape, n_vertices: int, seed: int = 0) -> tuple[Shape | None
             return reduced, []
         log.debug("decimation attempt %d of %s: %s", attempt + 1, shape.source, problems)
     return None, problems
+
+
+def decimate_valid(shape: Shape, n_vertices: int, seed: int = 0) -> tuple[Shape | None, list[str]]:
+    """:func:`decimate` to ``n_vertices``, or else to the first larger size of
+    :data:`_SIZE_GROWTH` that passes the checks (sizes below the input's only).
+
+    Returns
+    -------
+    shape : Shape or None
+        None when every size failed.
+    problems : list of str
+        The first size's problems when every size failed (empty on success).
+    """
+    first: list[str] = []
+    for factor in _SIZE_GROWTH:
+        target = round(n_vertices * factor)
+        if factor > 1 and target >= shape.n_vertices:
+            break
+        reduced, problems = decimate(shape, target, seed=seed)
+        if reduced is not None:
+            if factor > 1:
+                log.info(
+                    "%s: decimated to %d vertices instead of %d (%s)",
+                    shape.source,
+                    reduced.n_vertices,
+                    n_vertices,
+                    "; ".join(first),
+                )
+            return reduced, []
+        first = first or problems
+    return None, first
 
 
 # --------------------------------------------------------------------------------------------
@@ -659,10 +695,11 @@ def reduce_problem(
         reporter.check()
         reduced = None
         if size is not None:
-            reduced, problems = decimate(shape, size, seed=config.solver.seed)
+            reduced, problems = decimate_valid(shape, size, seed=config.solver.seed)
             if reduced is None:
                 msg = (
-                    f"{shape.source}: cannot decimate to {size} vertices ("
+                    f"{shape.source}: cannot decimate to {size} vertices or up to "
+                    f"{_SIZE_GROWTH[-1]}x that ("
                     + "; ".join(problems)
                     + f"); matching it at its input resolution ({shape.n_vertices} vertices), "
                     "which is slower: remesh it to fewer vertices to avoid that"

@@ -202,6 +202,29 @@ def test_failed_decimation_matches_at_input_resolution(problems, monkeypatch) ->
         assert res.reduce_problem(big_full, big_parts, _config(WORKING)) is None
 
 
+def test_a_part_that_fails_at_its_working_size_is_decimated_finer(problems, monkeypatch) -> None:
+    """Not left at input resolution (many times denser than the working full shape)."""
+    _, big_full, big_parts = problems
+    sizes = res.working_sizes(big_full, big_parts, WORKING)
+    assert sizes[1] is not None  # premise: part 1 is reduced
+    decimate, tried = res.decimate, []
+
+    def fails_at_the_first_size(shape, n_vertices, seed=0):
+        tried.append((shape.name, n_vertices))
+        if shape is big_parts[0] and n_vertices == sizes[1]:
+            return None, ["the boundary cut an input corner (simulated)"]
+        return decimate(shape, n_vertices, seed)
+
+    monkeypatch.setattr(res, "decimate", fails_at_the_first_size)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", MeshWarning)  # no "input resolution" warning
+        problem = res.reduce_problem(big_full, big_parts, _config(WORKING))
+    assert (big_parts[0].name, round(1.5 * sizes[1])) in tried
+    n_work = problem.info["parts"][0]["working_vertices"]
+    assert problem.info["parts"][0]["reduced"]
+    assert 1.3 * sizes[1] < n_work < 0.8 * big_parts[0].n_vertices
+
+
 # ---- the large problem ---------------------------------------------------------------------
 
 
