@@ -32,10 +32,10 @@ one (a part's boundary sets its Dirichlet spectrum; the coarser polyline cuts sh
 by about one working edge on SHREC'16 cuts). Exactly collinear input vertices (e.g. a flat
 subdivision) make the collapse leave zero-area triangles, so the input is jittered by 1e-3 of
 its mean edge length first (1e-2 on a second attempt). A mesh that still fails is decimated to
-1.5x and then 2.25x its working size (:func:`decimate_valid`: a finer working mesh cuts the
-boundary's corners less, and a part left at input resolution beside a decimated full shape is
-many times denser than it, which can make the whole match fail); only a mesh that fails at
-every size is matched at input resolution, with a warning.
+1.5x and then 2.25x its working size, and then to its working size with cut boundary corners
+allowed (:func:`decimate_valid`: a part left at input resolution beside a decimated full shape
+is many times denser than it, which can make the whole match fail); only a mesh that fails
+every attempt is matched at input resolution, with a warning.
 """
 
 from __future__ import annotations
@@ -152,8 +152,11 @@ def mean_edge_length(shape: Shape) -> float:
     return float(np.linalg.norm(shape.vertices[e[:, 0]] - shape.vertices[e[:, 1]], axis=1).mean())
 
 
-def working_mesh_problems(original: Shape, reduced: Shape) -> list[str]:
+def working_mesh_problems(original: Shape, reduced: Shape, corners: bool = True) -> list[str]:
     """What makes ``reduced`` unusable as a working mesh of ``original`` (empty = valid).
+
+    ``corners=False`` skips the last check (the input boundary's corners within two working
+    edges), the only one a usable working mesh may fail (:func:`decimate_valid`).
 
     Checks: no zero-area or non-manifold face configuration (every boundary vertex on exactly
     two boundary edges), the same number of connected components and boundary loops, the same
@@ -195,7 +198,7 @@ def working_mesh_problems(original: Shape, reduced: Shape) -> list[str]:
                 f"a boundary vertex left the input boundary by {d_out:.3g} (tolerance "
                 f"{0.5 * h:.3g}, half a working edge)"
             )
-        if d_in > 2.0 * h:
+        if corners and d_in > 2.0 * h:
             problems.append(
                 f"the boundary cut an input corner by {d_in:.3g} (tolerance {2 * h:.3g}, two "
                 "working edges)"
@@ -203,7 +206,9 @@ def working_mesh_problems(original: Shape, reduced: Shape) -> list[str]:
     return problems
 
 
-def decimate(shape: Shape, n_vertices: int, seed: int = 0) -> tuple[Shape | None, list[str]]:
+def decimate(
+    shape: Shape, n_vertices: int, seed: int = 0, corners: bool = True
+) -> tuple[Shape | None, list[str]]:
     """Quadric edge-collapse decimation of ``shape`` to about ``n_vertices`` vertices.
 
     Parameters
@@ -213,6 +218,8 @@ def decimate(shape: Shape, n_vertices: int, seed: int = 0) -> tuple[Shape | None
         Target vertex count (the face target is scaled from the input's face/vertex ratio).
     seed : int
         Seed of the jitter (see the module docstring).
+    corners : bool
+        Check that the boundary keeps the input's corners (:func:`working_mesh_problems`).
 
     Returns
     -------
@@ -245,7 +252,7 @@ def decimate(shape: Shape, n_vertices: int, seed: int = 0) -> tuple[Shape | None
             except Exception as exc:  # an empty or broken result: try again / give up
                 problems = [f"decimation failed ({exc})"]
                 continue
-        problems = working_mesh_problems(shape, reduced)
+        problems = working_mesh_problems(shape, reduced, corners)
         if not problems:
             return reduced, []
         log.debug("decimation attempt %d of %s: %s", attempt + 1, shape.source, problems)
@@ -254,14 +261,19 @@ def decimate(shape: Shape, n_vertices: int, seed: int = 0) -> tuple[Shape | None
 
 def decimate_valid(shape: Shape, n_vertices: int, seed: int = 0) -> tuple[Shape | None, list[str]]:
     """:func:`decimate` to ``n_vertices``, or else to the first larger size of
-    :data:`_SIZE_GROWTH` that passes the checks (sizes below the input's only).
+    :data:`_SIZE_GROWTH` that passes the checks (sizes below the input's only), or else to
+    ``n_vertices`` with cut boundary corners allowed.
+
+    A working mesh whose boundary cuts some of the input's corners is still a valid mesh of
+    nearly the same part; left at input resolution, the part would be many times denser than
+    the working full shape, which can make the whole match fail.
 
     Returns
     -------
     shape : Shape or None
-        None when every size failed.
+        None when every attempt failed.
     problems : list of str
-        The first size's problems when every size failed (empty on success).
+        The first size's problems when every attempt failed (empty on success).
     """
     first: list[str] = []
     for factor in _SIZE_GROWTH:
@@ -280,6 +292,10 @@ def decimate_valid(shape: Shape, n_vertices: int, seed: int = 0) -> tuple[Shape 
                 )
             return reduced, []
         first = first or problems
+    reduced, _ = decimate(shape, n_vertices, seed=seed, corners=False)
+    if reduced is not None:
+        log.info("%s: decimated with cut boundary corners (%s)", shape.source, "; ".join(first))
+        return reduced, []
     return None, first
 
 
@@ -698,7 +714,7 @@ def reduce_problem(
             reduced, problems = decimate_valid(shape, size, seed=config.solver.seed)
             if reduced is None:
                 msg = (
-                    f"{shape.source}: cannot decimate to {size} vertices or up to "
+                    f"{shape.source}: cannot decimate to {size} vertices, nor up to "
                     f"{_SIZE_GROWTH[-1]}x that ("
                     + "; ".join(problems)
                     + f"); matching it at its input resolution ({shape.n_vertices} vertices), "

@@ -225,6 +225,26 @@ def test_a_part_that_fails_at_its_working_size_is_decimated_finer(problems, monk
     assert 1.3 * sizes[1] < n_work < 0.8 * big_parts[0].n_vertices
 
 
+def test_a_part_whose_boundary_corners_are_cut_is_still_decimated(problems, monkeypatch) -> None:
+    """Cut corners at every size: the working size with the corner check off, not the input."""
+    _, big_full, big_parts = problems
+    sizes = res.working_sizes(big_full, big_parts, WORKING)
+    problems_of = res.working_mesh_problems
+
+    def corners_always_cut(original, reduced, corners=True):
+        found = problems_of(original, reduced, corners)
+        if corners and original is big_parts[0]:
+            found.append("the boundary cut an input corner (simulated)")
+        return found
+
+    monkeypatch.setattr(res, "working_mesh_problems", corners_always_cut)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", MeshWarning)  # no "input resolution" warning
+        problem = res.reduce_problem(big_full, big_parts, _config(WORKING))
+    record = problem.info["parts"][0]
+    assert record["reduced"] and 0.8 * sizes[1] < record["working_vertices"] < 1.3 * sizes[1]
+
+
 # ---- the large problem ---------------------------------------------------------------------
 
 
