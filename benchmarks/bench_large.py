@@ -271,11 +271,20 @@ def run_child(spec: dict, workdir: Path, tag: str) -> dict:
 # --------------------------------------------------------------------------------------------
 
 
-def evaluate(problem, W_full, W_parts, arrays, ev, gt_masks, rng) -> dict:
+def evaluate(problem, W_full, W_parts, arrays, ev, gt_masks, rng, full_shape=None) -> dict:
     """Errors on the null shape of a (possibly subdivided) result; see the module docstring."""
     from spfc_core.evaluate import indicator_iou
 
     n_null = problem.full.n_vertices
+    # η on the null vertices: they are the first vertices of a split full shape; a decimated
+    # one (--sizes) gives each null vertex the η of the largest weight of its closest point
+    if W_full.shape[0] >= n_null and (W_full[:n_null] != sp.identity(n_null)).nnz == 0:
+        null_rows = np.arange(n_null)
+    else:
+        from spfc_core.resolution import surface_projection
+
+        tri, bary = surface_projection(problem.full.vertices, full_shape)
+        null_rows = full_shape.faces[tri, np.argmax(bary, axis=1)]
     err_orig, err_all, ious = [], [], []
     for i, (gt, Wp) in enumerate(zip(problem.gts, W_parts, strict=True)):
         pred = arrays[f"p2p_{i}"]
@@ -291,7 +300,7 @@ def evaluate(problem, W_full, W_parts, arrays, ev, gt_masks, rng) -> dict:
             d = ev.pair_distances(g[Wr.row], Wr.col)
             e = np.bincount(Wr.row, weights=d * Wr.data, minlength=len(sel)) / ev.sqrt_area
             out.append(e)
-        ious.append(indicator_iou(problem.full, arrays["etas"][i + 1][:n_null], gt_masks[i]))
+        ious.append(indicator_iou(problem.full, arrays["etas"][i + 1][null_rows], gt_masks[i]))
     return {
         "err_orig": float(np.mean(np.concatenate(err_orig))),
         "err_all": float(np.mean(np.concatenate(err_all))),
@@ -325,6 +334,7 @@ def main(argv: list[str] | None = None) -> int:
     sys.path.insert(0, str(ROOT / "benchmarks"))  # _common
     from spfc_core.datasets import Shrec16Partial, gt_image_region, make_multipart
     from spfc_core.evaluate import GeodesicEvaluator
+    from spfc_core.mesh import Shape
 
     from _common import resolve_root_or_exit
 
@@ -378,6 +388,7 @@ def main(argv: list[str] | None = None) -> int:
                     ev,
                     gt_masks,
                     np.random.default_rng(0),
+                    Shape.from_arrays(V, F, warn_topology=False),
                 )
                 out.update(acc, problem=name, s=s, variant=label)
                 rows.append(out)
