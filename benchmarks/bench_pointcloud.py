@@ -38,6 +38,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))  # _common
 
 from spfc_core.bench import BenchSpec, evaluator_for, list_problems, load_problem  # noqa: E402
 from spfc_core.config import MatchConfig  # noqa: E402
+from spfc_core.errors import InputError  # noqa: E402
 from spfc_core.evaluate import (  # noqa: E402
     GeodesicEvaluator,
     evaluate_result,
@@ -116,7 +117,12 @@ def main() -> None:
         lp = load_problem(prob)
         rows = {}
         for v in variants:
-            rows[v] = run_variant(v, lp, cfg, args.pc_geodesics)
+            try:
+                rows[v] = run_variant(v, lp, cfg, args.pc_geodesics)
+            except InputError as exc:  # a refused input is a result too: recorded, not fatal
+                rows[v] = {"refused": str(exc)}
+                print(f"{prob.name:32s} {v:12s} refused: {exc}", flush=True)
+                continue
             extra = f" (pc geodesics {100 * rows[v]['err_pc']:.2f})" if "err_pc" in rows[v] else ""
             print(
                 f"{prob.name:32s} {v:12s} err {100 * rows[v]['err']:6.2f}{extra} "
@@ -126,7 +132,10 @@ def main() -> None:
             )
         report["rows"][prob.name] = rows
         Path(args.out).write_text(json.dumps(report, indent=1))
-    names = list(report["rows"])
+    refused = [n for n, r in report["rows"].items() if any("refused" in x for x in r.values())]
+    if refused:
+        print(f"\nrefused (left out of the means below): {', '.join(refused)}")
+    names = [n for n in report["rows"] if n not in refused]
     print(
         "\n| variant | mean error ×100 | < 0.05 | mean IoU | error, cloud geodesics | s / problem |"
     )
