@@ -4,7 +4,8 @@ Usage::
 
     SPFC_DATA=/work/shared/data OMP_NUM_THREADS=1 python benchmarks/bench_large.py \\
         [--data DATA] [--names cuts_david_shape_1,cuts_cat_shape_1] [--splits 1,2,3,4,5] \\
-        [--parts 3] [--workdir /tmp/large/bench] [--out /tmp/large/bench.json]
+        [--sizes 30000,100000,200000] [--parts 3] [--workdir /tmp/large/bench] \\
+        [--out /tmp/large/bench.json]
 
 Problem: a SHREC'16 cuts partial (development split) cut into ``--parts`` pieces by
 :func:`spfc_core.datasets.make_multipart` (seed 0) against its 10k null shape: the native
@@ -14,6 +15,13 @@ problem. Large versions: the null shape and every part are split uniformly, each
 subdivided mesh are the original ones, so the ground truth carries over: an original part
 vertex keeps its own; a new vertex takes the ground truth of the original vertex with the
 largest barycentric weight. The meshes are written as OFF files into ``--workdir``.
+
+``--sizes N,...`` (instead of ``--splits``) makes full shapes of about N vertices: the null
+shape decimated to N / s² vertices (fast-simplification, ``s = ceil(sqrt(N / n))``), then split
+s × s; the decimated vertices are projected onto the null shape for the barycentric weights of
+the evaluation. The parts are split with ``s = round(sqrt(N / n))``
+(30k → parts split 2 × 2, 100k → 3 × 3, i.e. 10–30k-vertex parts, 200k → 4 × 4), not decimated,
+so their first vertices stay the original ones.
 
 Every run is a fresh child process (``--child``) that loads the OFF files, runs
 ``match(full, parts, MatchConfig())`` (defaults: ``working_vertices = 10000``) and writes its
@@ -139,6 +147,50 @@ def split_uniform(vertices: np.ndarray, faces: np.ndarray, s: int):
     return W @ v, F, W
 
 
+def full_of_size(full, n_target: int):
+    """The null shape at about ``n_target`` vertices (``--sizes``): decimated to
+    ``n_target / s²`` vertices (:func:`spfc_core.resolution.decimate`, ``s = ceil(sqrt(n_target
+    / n))``), then every triangle split ``s × s``.
+
+    Returns
+    -------
+    V, F : vertices and faces of the new full shape
+    W : (n', n) sparse CSR matrix
+        Barycentric weights of every new vertex on the null shape (split weights composed with
+        the closest-point projection of the decimated vertices onto the null shape).
+    """
+    import fast_simplification
+
+    from spfc_core.mesh import Shape
+    from spfc_core.resolution import surface_projection, working_mesh_problems
+
+    s = int(np.ceil(np.sqrt(n_target / full.n_vertices)))
+    n_base = round(n_target / s**2)
+    for agg in (3, 5, 7, 9):  # the library's order: gentlest first, until near the target
+        v, f = fast_simplification.simplify(
+            np.array(full.vertices, dtype=np.float64, order="C"),
+            np.array(full.faces, dtype=np.int64, order="C"),
+            target_count=round(full.n_faces * n_base / full.n_vertices),
+            agg=agg,
+        )
+        if len(v) <= 1.02 * n_base:
+            break
+    base = Shape.from_arrays(v, f, name=full.name, warn_topology=False)
+    # the null shapes' few tiny holes may close: a benchmark shape, so only defects count
+    problems = [
+        p for p in working_mesh_problems(full, base) if "boundary" not in p and "Euler" not in p
+    ]
+    if problems:
+        raise SystemExit(f"cannot decimate the null shape to {n_base}: {problems}")
+    tri, bary = surface_projection(base.vertices, full)
+    rows = np.repeat(np.arange(base.n_vertices), 3)
+    W_base = sp.csr_matrix(
+        (bary.ravel(), (rows, full.faces[tri].ravel())), shape=(base.n_vertices, full.n_vertices)
+    )
+    V, F, W_split = split_uniform(base.vertices, base.faces, s)
+    return V, F, (W_split @ W_base).tocsr()
+
+
 def write_off(path: Path, vertices: np.ndarray, faces: np.ndarray) -> None:
     with open(path, "w") as fh:
         fh.write(f"OFF\n{len(vertices)} {len(faces)} 0\n")
@@ -219,11 +271,20 @@ def run_child(spec: dict, workdir: Path, tag: str) -> dict:
 # --------------------------------------------------------------------------------------------
 
 
-def evaluate(problem, W_full, W_parts, arrays, ev, gt_masks, rng) -> dict:
+def evaluate(problem, W_full, W_parts, arrays, ev, gt_masks, rng, full_shape=None) -> dict:
     """Errors on the null shape of a (possibly subdivided) result; see the module docstring."""
     from spfc_core.evaluate import indicator_iou
 
     n_null = problem.full.n_vertices
+    # η on the null vertices: they are the first vertices of a split full shape; a decimated
+    # one (--sizes) gives each null vertex the η of the largest weight of its closest point
+    if W_full.shape[0] >= n_null and (W_full[:n_null] != sp.identity(n_null)).nnz == 0:
+        null_rows = np.arange(n_null)
+    else:
+        from spfc_core.resolution import surface_projection
+
+        tri, bary = surface_projection(problem.full.vertices, full_shape)
+        null_rows = full_shape.faces[tri, np.argmax(bary, axis=1)]
     err_orig, err_all, ious = [], [], []
     for i, (gt, Wp) in enumerate(zip(problem.gts, W_parts, strict=True)):
         pred = arrays[f"p2p_{i}"]
@@ -239,7 +300,7 @@ def evaluate(problem, W_full, W_parts, arrays, ev, gt_masks, rng) -> dict:
             d = ev.pair_distances(g[Wr.row], Wr.col)
             e = np.bincount(Wr.row, weights=d * Wr.data, minlength=len(sel)) / ev.sqrt_area
             out.append(e)
-        ious.append(indicator_iou(problem.full, arrays["etas"][i + 1][:n_null], gt_masks[i]))
+        ious.append(indicator_iou(problem.full, arrays["etas"][i + 1][null_rows], gt_masks[i]))
     return {
         "err_orig": float(np.mean(np.concatenate(err_orig))),
         "err_all": float(np.mean(np.concatenate(err_all))),
@@ -252,6 +313,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--data", help="folder holding shrec16_partial_train/ (default $SPFC_DATA)")
     ap.add_argument("--names", default="cuts_david_shape_1", help="comma-separated partials")
     ap.add_argument("--splits", default="1,2,3,4,5", help="subdivision factors s (1 = native)")
+    ap.add_argument(
+        "--sizes",
+        default=None,
+        help="full-shape vertex counts instead of --splits (e.g. 30000,100000,200000; the "
+        "native problem is run first unless --skip-native)",
+    )
+    ap.add_argument(
+        "--skip-native", action="store_true", help="with --sizes: do not run the native problem"
+    )
     ap.add_argument("--parts", type=int, default=3, help="parts per problem (make_multipart)")
     ap.add_argument("--workdir", default="/tmp/large/bench", help="subdivided meshes, results")
     ap.add_argument("--out", help="JSON with every measurement")
@@ -261,14 +331,21 @@ def main(argv: list[str] | None = None) -> int:
         return child(args.child)
 
     sys.path.insert(0, str(ROOT))
-    from spfc_core.bench import resolve_root_or_exit
+    sys.path.insert(0, str(ROOT / "benchmarks"))  # _common
     from spfc_core.datasets import Shrec16Partial, gt_image_region, make_multipart
     from spfc_core.evaluate import GeodesicEvaluator
+    from spfc_core.mesh import Shape
+
+    from _common import resolve_root_or_exit
 
     ds = Shrec16Partial(resolve_root_or_exit("shrec16", args.data))
     workdir = Path(args.workdir)
     workdir.mkdir(parents=True, exist_ok=True)
-    splits = [int(s) for s in args.splits.split(",")]
+    if args.sizes:
+        # negative: a target size
+        splits = [1] * (not args.skip_native) + [-int(n) for n in args.sizes.split(",")]
+    else:
+        splits = [int(s) for s in args.splits.split(",")]
     rows = []
     print(f"machine: {platform.node()}, {os.cpu_count()} CPUs; load {os.getloadavg()}", flush=True)
     header = (
@@ -284,13 +361,19 @@ def main(argv: list[str] | None = None) -> int:
         gt_masks = [gt_image_region(problem.full, g.vertex_map) for g in problem.gts]
         for s in splits:
             variants = [("native", 0)] if s == 1 else [("working", 10000)]
-            V, F, W_full = split_uniform(problem.full.vertices, problem.full.faces, s)
-            tag = f"{name}_s{s}"
+            if s < 0:
+                V, F, W_full = full_of_size(problem.full, -s)
+                s_part = max(1, round(np.sqrt(-s / problem.full.n_vertices)))
+                tag = f"{name}_n{-s}"
+            else:
+                V, F, W_full = split_uniform(problem.full.vertices, problem.full.faces, s)
+                s_part = s
+                tag = f"{name}_s{s}"
             files = {"full": str(workdir / f"{tag}_full.off"), "parts": []}
             write_off(Path(files["full"]), V, F)
             W_parts = []
             for i, part in enumerate(problem.parts):
-                Vp, Fp, Wp = split_uniform(part.vertices, part.faces, s)
+                Vp, Fp, Wp = split_uniform(part.vertices, part.faces, s_part)
                 W_parts.append(Wp)
                 path = workdir / f"{tag}_part{i + 1}.off"
                 write_off(path, Vp, Fp)
@@ -305,6 +388,7 @@ def main(argv: list[str] | None = None) -> int:
                     ev,
                     gt_masks,
                     np.random.default_rng(0),
+                    Shape.from_arrays(V, F, warn_topology=False),
                 )
                 out.update(acc, problem=name, s=s, variant=label)
                 rows.append(out)
