@@ -294,6 +294,12 @@ class RefineConfig(CheckedConfig):
         mapped triangles), refine the best challenger and keep the lower energy
         (:mod:`spfc_core.orientation`): it undoes mirrored and turned maps of near-symmetric
         parts.
+    placement_start : bool
+        Parts with a geodesic placement (``SolverConfig.proposal_geodesic``) are also refined
+        from the placement's own dense map; the refined map with the lower orientation-step
+        energy (descriptor residual + orientation) is kept. A second, independent start: the
+        solver's map of a near-symmetric part can sit in a partly reversed basin that the
+        placement's does not share.
     """
 
     method: Literal["regzoomout", "zoomout", "icp", "none"] = "regzoomout"
@@ -301,6 +307,7 @@ class RefineConfig(CheckedConfig):
     grow_rings: int = 3
     icp_iters: int = 20
     orientation: bool = True
+    placement_start: bool = True
     zoomout: ZoomOutConfig = field(default_factory=ZoomOutConfig)
 
     RULES: ClassVar[dict[str, Rule]] = {
@@ -309,6 +316,7 @@ class RefineConfig(CheckedConfig):
         "grow_rings": integer(0),
         "icp_iters": integer(1),
         "orientation": flag(),
+        "placement_start": flag(),
         "zoomout": nested(ZoomOutConfig),
     }
 

@@ -444,6 +444,21 @@ def choose_orientation(
     return best
 
 
+def map_energy(state, i: int, p2p: NDArray, cfg: OrientationConfig | None = None) -> float | None:
+    """:func:`candidate_energy` of part ``i``'s map ``p2p`` in a solver state (the energy
+    :func:`choose_orientation` ranks maps by); ``None`` without ``state.descriptors``."""
+    descriptors = getattr(state, "descriptors", None)
+    if descriptors is None:
+        return None
+    cfg = cfg or OrientationConfig()
+    desc_full, desc_parts = descriptors
+    part = state.parts[i]
+    m = _check_map(p2p, part, state.full)
+    o = orientation_score(part, state.full, m, state.evecs_parts[i], cfg.lowpass_k)
+    d = descriptor_residual(desc_parts[i], desc_full, m, part.mass)
+    return candidate_energy(d, o, cfg.orientation_weight)
+
+
 def orient_part(
     state,
     i: int,
@@ -535,6 +550,7 @@ __all__ = [
     "consistent_vertices",
     "descriptor_residual",
     "face_orientations",
+    "map_energy",
     "orient_part",
     "orientation_commutativity",
     "orientation_operator",

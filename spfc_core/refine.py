@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 from .config import RefineConfig
 from .errors import InputError
 from .knn import nearest_neighbors
-from .orientation import orient_part
+from .orientation import map_energy, orient_part
 from .progress import Reporter
 from .solver import SolverState
 from .zoomout import ZoomOut
@@ -109,6 +109,19 @@ def _icp_part(
     return p2p
 
 
+def placement_start(state: SolverState, i: int) -> NDArray | None:
+    """Part ``i``'s dense placement map (``SolverState.proposal_placements``), a second start
+    of its refinement; ``None`` when the part has no placement or its map is incomplete."""
+    placements = getattr(state, "proposal_placements", None) or []
+    placement = placements[i] if i < len(placements) else None
+    if placement is None:
+        return None
+    p2p = np.asarray(placement.p2p, dtype=np.int64)
+    if p2p.shape != (state.parts[i].n_vertices,) or np.any(p2p < 0):
+        return None
+    return p2p
+
+
 def zoomout_part(method: str) -> PartRefiner:
     """Part refiner by partial ZoomOut with point-map recovery ``method`` (``"regularized"``:
     alternating with RPMR, ``"knn"``: nearest neighbours only); a snapshot after every step."""
@@ -140,22 +153,42 @@ def zoomout_part(method: str) -> PartRefiner:
 
         zcfg = dataclasses.replace(cfg.zoomout, method=method)
         refiner = ZoomOut(zcfg)
-        res = refiner(
-            state.evecs_parts[i],
-            state.parts[i].mass,
-            state.evecs_full,
-            state.full.mass,
-            init_p2p=state.p2p[i],
-            r=state.r[i],
-            k=state.evecs_full.shape[1],
-            target_mask=mask,
-            callback=snapshot,
-            cancel=reporter.cancelled,
-            evals_part=state.evals_parts[i],
-        )
+
+        def zoom(init: NDArray) -> NDArray:
+            return refiner(
+                state.evecs_parts[i],
+                state.parts[i].mass,
+                state.evecs_full,
+                state.full.mass,
+                init_p2p=init,
+                r=state.r[i],
+                k=state.evecs_full.shape[1],
+                target_mask=mask,
+                callback=snapshot,
+                cancel=reporter.cancelled,
+                evals_part=state.evals_parts[i],
+            ).p2p
+
+        p2p = zoom(state.p2p[i])
+        start = placement_start(state, i) if cfg.placement_start else None
+        if start is not None:
+            solver_map = p2p
+            placed = zoom(start)
+            e_solver, e_placed = map_energy(state, i, solver_map), map_energy(state, i, placed)
+            if e_solver is not None and e_placed is not None:
+                keep = e_placed < e_solver
+                log.debug(
+                    "part %d: refined from the %s map (energy %.4f; the other %.4f)",
+                    i + 1,
+                    "placement's" if keep else "solver's",
+                    min(e_solver, e_placed),
+                    max(e_solver, e_placed),
+                )
+                p2p = placed if keep else solver_map
+                maps[i] = p2p
         if cfg.orientation:
-            return orient_part(state, i, res.p2p, zcfg, mask, cancel=reporter.cancelled)
-        return res.p2p
+            return orient_part(state, i, p2p, zcfg, mask, cancel=reporter.cancelled)
+        return p2p
 
     return refine_part
 

@@ -169,3 +169,58 @@ def test_a_registered_strategy_is_used(state, monkeypatch) -> None:
     maps = refine(st, RefineConfig(method="none"))
     assert seen == ["none"]
     np.testing.assert_array_equal(maps[0], st.p2p[0][::-1])
+
+
+def _with_placements(st: SolverState, truth, solver_maps, placement_maps) -> SolverState:
+    """``st`` with exact extrinsic descriptors (the vertex positions), the given solver maps
+    and a placement per part carrying ``placement_maps``."""
+    from spfc_core.placement import Placement
+
+    v = st.full.vertices
+    empty = np.zeros(0, dtype=np.int64)
+    return dataclasses.replace(
+        st,
+        p2p=[np.asarray(m, dtype=np.int64) for m in solver_maps],
+        descriptors=(v, [v[t] for t in truth]),
+        proposal_placements=[Placement(empty, empty, 1.0, np.asarray(m)) for m in placement_maps],
+    )
+
+
+def _scrambled(st: SolverState, i: int, seed: int) -> np.ndarray:
+    """Part ``i``'s map sent to random vertices of its target region (no structure left)."""
+    region = np.flatnonzero(target_region(st, i, 3))
+    rng = np.random.default_rng(seed)
+    return rng.choice(region, st.parts[i].n_vertices).astype(np.int64)
+
+
+def test_a_placed_part_is_also_refined_from_its_placement_map(state) -> None:
+    """A scrambled solver map and a good placement map: with ``placement_start`` the
+    refinement keeps the placement's refined map (lower energy); without it, the solver's."""
+    st, truth = state
+    scrambled = [_scrambled(st, i, i) for i in range(2)]
+    placed = _with_placements(st, truth, scrambled, st.p2p)  # the fixture's 30 %-noise maps
+    cfg = dataclasses.replace(_config("regzoomout"), orientation=False)
+    with_start = refine(placed, cfg)
+    without = refine(placed, dataclasses.replace(cfg, placement_start=False))
+    good = refine(dataclasses.replace(st, p2p=st.p2p), cfg)
+    assert _error(st, with_start, truth) <= _error(st, good, truth) + 1e-12
+    assert _error(st, without, truth) > 3 * _error(st, with_start, truth)
+
+
+def test_a_worse_placement_map_does_not_replace_the_solver_map(state) -> None:
+    st, truth = state
+    scrambled = [_scrambled(st, i, 10 + i) for i in range(2)]
+    placed = _with_placements(st, truth, st.p2p, scrambled)
+    cfg = dataclasses.replace(_config("regzoomout"), orientation=False)
+    maps = refine(placed, cfg)
+    reference = refine(dataclasses.replace(placed, proposal_placements=[]), cfg)
+    for got, want in zip(maps, reference, strict=True):
+        np.testing.assert_array_equal(got, want)
+
+
+def test_without_a_placement_the_refinement_is_unchanged(state) -> None:
+    st, _ = state
+    cfg = _config("regzoomout")
+    none = dataclasses.replace(st, proposal_placements=[None, None])
+    for got, want in zip(refine(none, cfg), refine(st, cfg), strict=True):
+        np.testing.assert_array_equal(got, want)
