@@ -113,6 +113,7 @@ BAD = [
     ("refine.grow_rings", -3, INT_GE0),
     ("refine.icp_iters", 0, INT_GE1),
     ("refine.orientation", "yes", FLAG),
+    ("refine.placement_start", "yes", FLAG),
     ("refine.zoomout.k0", 0, INT_GE1),
     ("refine.zoomout.k_end", 0, "an integer >= 1 or None"),
     ("refine.zoomout.step", 0, INT_GE1),
