@@ -6,9 +6,9 @@ for the variants
 
 * ``full``        the default :class:`~spfc_core.config.SolverConfig`;
 * ``no-rpart``    γ1 = 0 (no Hamiltonian part regulariser, hence no spectral proposal choice);
-* ``geodesic``    geodesically consistent placements (``proposal_geodesic = True``, with the
-  default ``reloc_blend_placed``); ``no-geodesic`` is the default (descriptor votes and their
-  spectral choice alone);
+* ``geodesic``    geodesically consistent placements (``proposal_geodesic = True``, the
+  default, with the default ``reloc_blend_placed``); ``no-geodesic`` is the previous default
+  (descriptor votes and their spectral choice alone);
 * ``geo-blend-NN`` placements, whose densities re-localisations mix in at NN %
   (``reloc_blend_placed = NN / 100``);
 * ``no-select``   R_part in the z-step, one proposal setting (``proposal_select = False``);

@@ -127,10 +127,10 @@ class SolverConfig(CheckedConfig):
         Place every part as a whole before the descriptor votes
         (:mod:`spfc_core.placement`): anchor matches that agree on geodesic distances, then a
         dense map from the geodesic proximity to the kept anchors; its image density replaces
-        the part's vote density. Parts without a placement keep the votes. Off by default:
-        it raised the initial and final IoU on the development split, but its end-to-end
-        error is not established (worse on the bundled demo); see BENCHMARKS.md, "This
-        session's state".
+        the part's vote density. Parts without a placement keep the votes. On by default
+        (chosen on the development split, end to end, with ``RefineConfig.placement_start``;
+        BENCHMARKS.md, "Localisation"); pairwise problems are unchanged
+        (``proposal_geodesic_min_parts``).
     proposal_geodesic_min_parts : int
         The placement runs only for problems with at least this many parts (default 2: the
         pairwise path is unchanged).
@@ -200,7 +200,7 @@ class SolverConfig(CheckedConfig):
     proposal_select_heat_t: tuple[float, ...] = (0.01, 0.03, 0.1)
     proposal_select_k: int = 8
     proposal_select_min_parts: int = 2
-    proposal_geodesic: bool = False
+    proposal_geodesic: bool = True
     proposal_geodesic_min_parts: int = 2
     proposal_geodesic_anchors: int = 16
     proposal_geodesic_candidates: int = 5

@@ -22,7 +22,7 @@ from .test_solver import _generated_problem, _mean_iou
 
 
 def _cheap_config() -> SolverConfig:
-    """The solver tests' cheap config with the (opt-in) placements on."""
+    """The solver tests' cheap config with the placements on (set explicitly; the default)."""
     return dataclasses.replace(_solver_cheap_config(), proposal_geodesic=True)
 
 
