@@ -180,13 +180,11 @@ def load_problem(prob: Problem) -> LoadedProblem:
         return LoadedProblem(full, [part], [gt], [gt_sym] if gt_sym is not None else None, 1)
     if prob.protocol == "shrec16-multipart":
         ds = _dataset("shrec", prob.root)
-        part, full, gt, _ = ds.load(a["partial"])
+        part, full, gt, gt_sym = ds.load(a["partial"])
         mp = make_multipart(
             part, full, gt, m=a["m"], seed=a["seed"], holes=a["holes"], name=prob.name
         )
-        return LoadedProblem(
-            mp.full, mp.parts, mp.gts, None, int(mp.metadata.get("close_rings", 1))
-        )
+        return _multipart_loaded(mp, gt_sym)
     if prob.protocol == "faust-multipart":
         ds = _dataset("faust", prob.root)
         i, j = a["i"], a["j"]
@@ -201,9 +199,7 @@ def load_problem(prob: Problem) -> LoadedProblem:
             holes=a["holes"],
             name=prob.name,
         )
-        return LoadedProblem(
-            mp.full, mp.parts, mp.gts, None, int(mp.metadata.get("close_rings", 1))
-        )
+        return _multipart_loaded(mp, ds.pair_gt(i, j, sym=True))
     if prob.protocol == "pairs":
         full = _mesh(a["full"])
         parts = [_mesh(x) for x in a["parts"]]
@@ -225,6 +221,14 @@ def load_problem(prob: Problem) -> LoadedProblem:
         cover = min((g.coverage for g in gts), default=1.0)
         return LoadedProblem(full, parts, gts, syms, 1 if cover >= 0.95 else 2)
     raise InputError("protocol", f"unknown protocol {prob.protocol!r}")
+
+
+def _multipart_loaded(mp, source_gt_sym) -> LoadedProblem:
+    """A multi-part problem with each piece's symmetric ground truth cut from the source's."""
+    syms = None
+    if source_gt_sym is not None:
+        syms = [source_gt_sym.restrict(rows) for rows in mp.piece_of_source]
+    return LoadedProblem(mp.full, mp.parts, mp.gts, syms, int(mp.metadata.get("close_rings", 1)))
 
 
 def _load_gt(path: str, fmt: str, full, part):

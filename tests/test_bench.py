@@ -337,3 +337,25 @@ def test_scripts_exit_with_one_line_on_a_missing_data_folder(monkeypatch, tmp_pa
     )
     assert proc.returncode == 1
     assert proc.stderr.strip() == f"error: {missing}: does not exist"
+
+
+@pytest.mark.data
+@pytest.mark.parametrize(
+    ("protocol", "folder"),
+    [("shrec16-multipart", "shrec16_partial_train"), ("faust-multipart", "faust_r_5k_ren2018")],
+)
+def test_multipart_problems_carry_symmetric_ground_truth(protocol, folder):
+    root = os.environ.get("SPFC_DATA")
+    if not root:
+        pytest.skip("SPFC_DATA is unset (folder with the benchmark data sets)")
+    from spfc_core.bench_problems import BenchSpec, list_problems
+
+    spec = BenchSpec(protocol, Path(root) / folder, classes=["cat"], limit=1, parts=3)
+    lp = bench.load_problem(list_problems(spec)[0])
+    assert lp.gts_sym is not None and len(lp.gts_sym) == len(lp.parts) == 3
+    for part, gt, sym in zip(lp.parts, lp.gts, lp.gts_sym, strict=True):
+        assert sym.n_part == part.n_vertices
+        both = (gt.vertex_map >= 0) & (sym.vertex_map >= 0)
+        assert both.mean() > 0.5
+        # a left/right flip moves most points: the two ground truths must differ
+        assert np.mean(gt.vertex_map[both] != sym.vertex_map[both]) > 0.5
