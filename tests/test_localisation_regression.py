@@ -27,7 +27,6 @@ from spfc_core.solver import solve
 from .test_solver import _cheap_config, _generated_problem
 from .test_solver import shuffled_descriptors as shuffled_descriptors  # fixture
 
-
 #: About 0.05 below the worst part's measured IoU on the generated problem.
 GENERATED_FLOOR = 0.87
 
