@@ -171,11 +171,12 @@ def zoomout_part(method: str) -> PartRefiner:
 
         p2p = zoom(state.p2p[i])
         start = placement_start(state, i) if cfg.placement_start else None
-        if start is not None:
+        e_solver = map_energy(state, i, p2p) if start is not None else None
+        if e_solver is not None:  # None without descriptors: nothing to rank the maps by
             solver_map = p2p
             placed = zoom(start)
-            e_solver, e_placed = map_energy(state, i, solver_map), map_energy(state, i, placed)
-            if e_solver is not None and e_placed is not None:
+            e_placed = map_energy(state, i, placed)
+            if e_placed is not None:
                 keep = e_placed < e_solver
                 log.debug(
                     "part %d: refined from the %s map (energy %.4f; the other %.4f)",
