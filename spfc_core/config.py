@@ -127,10 +127,10 @@ class SolverConfig(CheckedConfig):
         Place every part as a whole before the descriptor votes
         (:mod:`spfc_core.placement`): anchor matches that agree on geodesic distances, then a
         dense map from the geodesic proximity to the kept anchors; its image density replaces
-        the part's vote density. Parts without a placement keep the votes. Off by default:
-        it raised the initial and final IoU on the development split, but its end-to-end
-        error is not established (worse on the bundled demo); see BENCHMARKS.md, "This
-        session's state".
+        the part's vote density. Parts without a placement keep the votes. On by default
+        (chosen on the development split, end to end, with ``RefineConfig.placement_start``;
+        BENCHMARKS.md, "Localisation"); pairwise problems are unchanged
+        (``proposal_geodesic_min_parts``).
     proposal_geodesic_min_parts : int
         The placement runs only for problems with at least this many parts (default 2: the
         pairwise path is unchanged).
@@ -200,7 +200,7 @@ class SolverConfig(CheckedConfig):
     proposal_select_heat_t: tuple[float, ...] = (0.01, 0.03, 0.1)
     proposal_select_k: int = 8
     proposal_select_min_parts: int = 2
-    proposal_geodesic: bool = False
+    proposal_geodesic: bool = True
     proposal_geodesic_min_parts: int = 2
     proposal_geodesic_anchors: int = 16
     proposal_geodesic_candidates: int = 5
@@ -294,6 +294,12 @@ class RefineConfig(CheckedConfig):
         mapped triangles), refine the best challenger and keep the lower energy
         (:mod:`spfc_core.orientation`): it undoes mirrored and turned maps of near-symmetric
         parts.
+    placement_start : bool
+        Parts with a geodesic placement (``SolverConfig.proposal_geodesic``) are also refined
+        from the placement's own dense map; the refined map with the lower orientation-step
+        energy (descriptor residual + orientation) is kept. A second, independent start: the
+        solver's map of a near-symmetric part can sit in a partly reversed basin that the
+        placement's does not share.
     """
 
     method: Literal["regzoomout", "zoomout", "icp", "none"] = "regzoomout"
@@ -301,6 +307,7 @@ class RefineConfig(CheckedConfig):
     grow_rings: int = 3
     icp_iters: int = 20
     orientation: bool = True
+    placement_start: bool = True
     zoomout: ZoomOutConfig = field(default_factory=ZoomOutConfig)
 
     RULES: ClassVar[dict[str, Rule]] = {
@@ -309,6 +316,7 @@ class RefineConfig(CheckedConfig):
         "grow_rings": integer(0),
         "icp_iters": integer(1),
         "orientation": flag(),
+        "placement_start": flag(),
         "zoomout": nested(ZoomOutConfig),
     }
 

@@ -18,7 +18,7 @@ from . import pins as pins_mod
 from .config import RefineConfig
 from .errors import InputError
 from .knn import nearest_neighbors
-from .orientation import orient_part
+from .orientation import map_energy, orient_part
 from .progress import Reporter
 from .solver import SolverState
 from .zoomout import ZoomOut
@@ -114,6 +114,19 @@ def _icp_part(
     return p2p
 
 
+def placement_start(state: SolverState, i: int) -> NDArray | None:
+    """Part ``i``'s dense placement map (``SolverState.proposal_placements``), a second start
+    of its refinement; ``None`` when the part has no placement or its map is incomplete."""
+    placements = getattr(state, "proposal_placements", None) or []
+    placement = placements[i] if i < len(placements) else None
+    if placement is None:
+        return None
+    p2p = np.asarray(placement.p2p, dtype=np.int64)
+    if p2p.shape != (state.parts[i].n_vertices,) or np.any(p2p < 0):
+        return None
+    return p2p
+
+
 def zoomout_part(method: str) -> PartRefiner:
     """Part refiner by partial ZoomOut with point-map recovery ``method`` (``"regularized"``:
     alternating with RPMR, ``"knn"``: nearest neighbours only); a snapshot after every step."""
@@ -149,27 +162,48 @@ def zoomout_part(method: str) -> PartRefiner:
         fixed = pins.of(i) if pins and len(pins.rows[i]) else None
         if fixed is not None:  # a pinned part stays within its pins' reach
             mask = pinned_target(state, i, mask)
-        res = refiner(
-            state.evecs_parts[i],
-            state.parts[i].mass,
-            state.evecs_full,
-            state.full.mass,
-            init_p2p=state.p2p[i],
-            r=state.r[i],
-            k=state.evecs_full.shape[1],
-            target_mask=mask,
-            callback=snapshot,
-            cancel=reporter.cancelled,
-            evals_part=state.evals_parts[i],
-            fixed=fixed,
-        )
+
+        def zoom(init: NDArray) -> NDArray:
+            return refiner(
+                state.evecs_parts[i],
+                state.parts[i].mass,
+                state.evecs_full,
+                state.full.mass,
+                init_p2p=init,
+                r=state.r[i],
+                k=state.evecs_full.shape[1],
+                target_mask=mask,
+                callback=snapshot,
+                cancel=reporter.cancelled,
+                evals_part=state.evals_parts[i],
+                fixed=fixed,
+            ).p2p
+
+        p2p = zoom(state.p2p[i])
+        start = placement_start(state, i) if cfg.placement_start else None
+        e_solver = map_energy(state, i, p2p) if start is not None else None
+        if e_solver is not None:  # None without descriptors: nothing to rank the maps by
+            solver_map = p2p
+            placed = zoom(start)
+            e_placed = map_energy(state, i, placed)
+            if e_placed is not None:
+                keep = e_placed < e_solver
+                log.debug(
+                    "part %d: refined from the %s map (energy %.4f; the other %.4f)",
+                    i + 1,
+                    "placement's" if keep else "solver's",
+                    min(e_solver, e_placed),
+                    max(e_solver, e_placed),
+                )
+                p2p = placed if keep else solver_map
+                maps[i] = p2p
         # enough pins fix the orientation: no symmetric candidates to try
         if cfg.orientation and (fixed is None or len(fixed[0]) < pins_mod.ORIENTATION_SKIP_PINS):
-            p2p = orient_part(state, i, res.p2p, zcfg, mask, cancel=reporter.cancelled)
+            oriented = orient_part(state, i, p2p, zcfg, mask, cancel=reporter.cancelled)
             if fixed is not None:
-                p2p = keep_pinned_orientation(state, i, res.p2p, p2p)
-            return p2p
-        return res.p2p
+                oriented = keep_pinned_orientation(state, i, p2p, oriented)
+            return oriented
+        return p2p
 
     return refine_part
 
