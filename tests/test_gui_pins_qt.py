@@ -12,7 +12,7 @@ from spfc_gui._qt.main_window import MainWindow
 from spfc_gui._qt.params import SETTINGS_ENV
 from spfc_gui.components import ProblemModel, load_shapes
 
-from .meshgen import icosphere, write_off
+from .test_gui_basic import small_problem  # noqa: F401 (fixture)
 
 pytestmark = pytest.mark.timeout(180)
 
@@ -23,16 +23,9 @@ def _private_settings(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
 
 
 @pytest.fixture
-def window(qtbot, tmp_path):
-    full = icosphere(subdivisions=2)
-    z = full.vertices[:, 2]
-    paths = [tmp_path / "full.off"]
-    write_off(paths[0], full.vertices, full.faces)
-    for i, mask in enumerate([z > 0.3, z < -0.3]):
-        part, _ = full.submesh(mask)
-        paths.append(tmp_path / f"part_{i}.off")
-        write_off(paths[-1], part.vertices, part.faces)
-    shapes, _ = load_shapes(paths)
+def window(qtbot, small_problem):  # noqa: F811 (the imported fixture)
+    full_path, part_paths = small_problem
+    shapes, _ = load_shapes([full_path, *part_paths])
     model = ProblemModel()
     model.set_problem(shapes[0], shapes[1:])
     w = MainWindow(model)
