@@ -140,21 +140,25 @@ def zoomout_part(method: str) -> PartRefiner:
         maps: list[NDArray],
     ) -> NDArray:
         n_parts = len(state.parts)
+        # a second start (from the placement) continues the step count of the first, so the
+        # timeline keeps one increasing sequence of ZoomOut steps per part
+        emitted, start_label = [0], [""]
 
         def snapshot(info: dict) -> None:
             maps[i] = info["p2p"]
             reporter.emit(
                 "zoomout",
-                outer=int(info["step"]),
+                outer=emitted[0],
                 inner=i + 1,
                 k_part=int(info["k_part"]),
                 k_full=int(info["k_full"]),
                 p2p=[m.copy() for m in maps],
-                message=f"ZoomOut part {i + 1}/{n_parts}: step "
+                message=f"ZoomOut part {i + 1}/{n_parts}{start_label[0]}: step "
                 f"{int(info['step']) + 1}/{int(info['n_steps'])} "
                 f"({int(info['k_part'])}×{int(info['k_full'])}, "
                 f"{info['method']})",
             )
+            emitted[0] += 1
 
         zcfg = dataclasses.replace(cfg.zoomout, method=method)
         refiner = ZoomOut(zcfg)
@@ -184,6 +188,7 @@ def zoomout_part(method: str) -> PartRefiner:
         e_solver = map_energy(state, i, p2p) if start is not None else None
         if e_solver is not None:  # None without descriptors: nothing to rank the maps by
             solver_map = p2p
+            start_label[0] = " (from its placement)"
             placed = zoom(start)
             e_placed = map_energy(state, i, placed)
             if e_placed is not None:
