@@ -199,7 +199,7 @@ def load_problem(prob: Problem) -> LoadedProblem:
             holes=a["holes"],
             name=prob.name,
         )
-        return _multipart_loaded(mp, ds.pair_gt(i, j, sym=True))
+        return _multipart_loaded(mp, _faust_sym_gt(ds, i, j))
     if prob.protocol == "pairs":
         full = _mesh(a["full"])
         parts = [_mesh(x) for x in a["parts"]]
@@ -221,6 +221,14 @@ def load_problem(prob: Problem) -> LoadedProblem:
         cover = min((g.coverage for g in gts), default=1.0)
         return LoadedProblem(full, parts, gts, syms, 1 if cover >= 0.95 else 2)
     raise InputError("protocol", f"unknown protocol {prob.protocol!r}")
+
+
+def _faust_sym_gt(ds, i: int, j: int):
+    """The symmetric ground truth of a FAUST_r pair, or None when its ``.sym.vts`` file is
+    absent (the direct error is then reported alone)."""
+    if not any((ds.corres_dir / (ds.name(j) + ".sym.vts" + gz)).is_file() for gz in ("", ".gz")):
+        return None
+    return ds.pair_gt(i, j, sym=True)
 
 
 def _multipart_loaded(mp, source_gt_sym) -> LoadedProblem:
