@@ -143,13 +143,13 @@ def _config_from_args(args: argparse.Namespace):
     return cfg
 
 
-def _run_match(full, parts, cfg, quiet: bool, pins=None):
+def _run_match(full, parts, cfg, quiet: bool, pins=None, hints=None):
     from .errors import Cancelled
     from .pipeline import match
 
     bar = _Progress(quiet, 1 + cfg.solver.max_outer, len(parts))
     try:
-        return match(full, parts, cfg, callback=bar, pins=pins)
+        return match(full, parts, cfg, callback=bar, pins=pins, hints=hints)
     except Cancelled:
         raise KeyboardInterrupt from None
     finally:
@@ -225,8 +225,19 @@ def _cmd_match(args: argparse.Namespace) -> int:
         pins = check_pins(
             read_pins_csv(args.pins, [p.name for p in parts]), full, parts, source=str(args.pins)
         )
+    hints = None
+    if args.hints is not None:
+        from .hints import check_hints, read_hints_csv
+
+        hints = check_hints(
+            read_hints_csv(args.hints, [p.name for p in parts]),
+            full,
+            parts,
+            source=str(args.hints),
+            pins=pins,
+        )
     t1 = time.perf_counter()
-    result = _run_match(full, parts, cfg, args.quiet, pins=pins)
+    result = _run_match(full, parts, cfg, args.quiet, pins=pins, hints=hints)
     t2 = time.perf_counter()
     evaluation = evaluate_result(full, parts, result, gts) if gts is not None else None
     t3 = time.perf_counter()
@@ -238,6 +249,7 @@ def _cmd_match(args: argparse.Namespace) -> int:
             "gt": [str(g) for g in args.gt or []],
             "config": str(args.config) if args.config else None,
             "pins": str(args.pins) if args.pins else None,
+            "hints": str(args.hints) if args.hints else None,
         },
         "timings": {"load": t1 - t0, "match": t2 - t1, "evaluate": t3 - t2},
     }
@@ -527,6 +539,16 @@ def build_parser() -> argparse.ArgumentParser:
         "i.e. its file name without extension, or its 0-based index; vertices 0-based in "
         "file order); every pinned vertex maps to its pin and the pins steer the whole match "
         "(default: none)",
+    )
+    p.add_argument(
+        "--hints",
+        type=Path,
+        default=None,
+        metavar="CSV",
+        help="region hints on the full shape, a CSV with the header part,full_vertex,kind, "
+        "one vertex per line: kind 'here' = the part named in 'part' covers this full vertex, "
+        "'none' = no part covers it ('part' left empty); vertices 0-based in file order. A "
+        "hint seeds the part's initial region and is a soft constraint (default: none)",
     )
     _add_run_options(p, refine_choices)
     p.add_argument("-q", "--quiet", action="store_true", help="no progress output")

@@ -183,6 +183,9 @@ class SolverConfig(CheckedConfig):
         binary ``±init_z`` start, default). From the binary start the z-step changes almost no
         label (``energy_history[i]["z_label_changes"]``); soft starts let it, at about the same
         IoU (BENCHMARKS.md, "Why R_part is neutral in the z-step").
+    hint_weight : float
+        Weight of the region hints' soft constraint in the z-step
+        (:class:`spfc_core.hints.HintPenalty`; a share of area(full), so any units).
     """
 
     k: int = 90
@@ -219,6 +222,7 @@ class SolverConfig(CheckedConfig):
     reloc_zoomout: bool = True
     reloc_zoomout_step: int = 2
     reloc_z: float = 0.0
+    hint_weight: float = 1e3
     descriptors: DescriptorConfig = field(default_factory=DescriptorConfig)
     data: DataTermConfig = field(default_factory=DataTermConfig)
     hamiltonian: HamiltonianConfig = field(default_factory=HamiltonianConfig)
@@ -259,6 +263,7 @@ class SolverConfig(CheckedConfig):
         "reloc_zoomout": flag(),
         "reloc_zoomout_step": integer(1),
         "reloc_z": real(0.0),
+        "hint_weight": real(0.0),
         "descriptors": nested(DescriptorConfig),
         "data": nested(DataTermConfig),
         "hamiltonian": nested(HamiltonianConfig),

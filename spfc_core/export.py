@@ -33,7 +33,8 @@ Files written into ``outdir``
     ``parts`` (name, vertices, file) and, when ground truth is given, ``evaluation``
     (:func:`spfc_core.evaluate.evaluate_result`), and ``working_resolution`` (input and working
     vertex counts) when the match ran on decimated meshes, and ``pins`` (the pins the match
-    used: ``{part, part_vertex, full_vertex}``, part by name, file vertex order). Non-finite
+    used: ``{part, part_vertex, full_vertex}``, part by name, file vertex order), and ``hints``
+    (the region hints: ``{"here": [{part, full_vertices}], "none": [...]}``). Non-finite
     numbers are written as ``null``.
 
 Output folder
@@ -628,6 +629,9 @@ def export_result(
     from .pins import pins_report
 
     report["pins"] = pins_report(getattr(result, "pins", None) or [], parts)
+    from .hints import hints_report
+
+    report["hints"] = hints_report(getattr(result, "hints", None) or [], parts)
     for key, value in (report_extra or {}).items():
         if key == "timings" and isinstance(value, dict):
             report["timings"].update(value)

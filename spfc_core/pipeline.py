@@ -19,6 +19,7 @@ from threadpoolctl import threadpool_limits
 
 from .config import MatchConfig
 from .errors import InputError
+from .hints import Hint, HintSet, check_hints
 from .mesh import Shape
 from .pins import Pin, PinSet, check_pins
 from .progress import CancelLike, Reporter, Snapshot
@@ -96,6 +97,8 @@ class MatchResult:
         (:mod:`spfc_core.resolution`); None at input resolution.
     pins : list of Pin
         The pins the match used (file vertex order; :mod:`spfc_core.pins`).
+    hints : list of Hint
+        The region hints the match used (file vertex order; :mod:`spfc_core.hints`).
     """
 
     parts: list[PartResult]
@@ -107,6 +110,7 @@ class MatchResult:
     scale: float = 1.0
     working_resolution: dict | None = None
     pins: list[Pin] = field(default_factory=list)
+    hints: list[Hint] = field(default_factory=list)
 
     @property
     def p2p(self) -> list[NDArray[np.int64]]:
@@ -215,6 +219,7 @@ def match(
     callback: Callable[[Snapshot], None] | None = None,
     cancel: CancelLike = None,
     pins: Sequence[Pin] | None = None,
+    hints: Sequence[Hint] | None = None,
 ) -> MatchResult:
     """Match parts to a full shape: solver then refinement.
 
@@ -235,6 +240,11 @@ def match(
         (:mod:`spfc_core.pins`): every pinned vertex maps to its pin, and the pins steer the
         descriptors, the localisation and the refinement. Bad pins raise
         :class:`~spfc_core.pins.PinError`.
+    hints : sequence of Hint (or (part, full_vertex, kind)), optional
+        Region hints brushed on the full shape, in file vertex order
+        (:mod:`spfc_core.hints`): "part i is here" seeds part i's initial region and pulls
+        its indicator up there, "no part here" keeps every part's region off. Bad hints
+        raise :class:`~spfc_core.hints.HintError`.
 
     Returns
     -------
@@ -250,6 +260,8 @@ def match(
     check_problem(full, parts, config)
     pins = check_pins(pins, full, parts)
     pin_set = PinSet.from_pins(pins, full, parts) if pins else None
+    hints = check_hints(hints, full, parts, pins=pins)
+    hint_set = HintSet.from_hints(hints, full, len(parts)) if hints else None
     reporter = Reporter(callback, cancel)
     t0 = time.perf_counter()
     with threadpool_limits(limits=config.blas_threads, user_api="blas"):
@@ -262,7 +274,12 @@ def match(
             work_pins = pin_set.mapped(
                 [pp.nearest_work for pp in working.part_prolongs], working.full_prolong.nearest_work
             )
-        state = solve(solve_full, solve_parts, config.solver, inner, pins=work_pins)
+        work_hints = hint_set
+        if hint_set and working is not None:
+            work_hints = hint_set.mapped(working.full_prolong.nearest_work, solve_full.n_vertices)
+        state = solve(
+            solve_full, solve_parts, config.solver, inner, pins=work_pins, hints=work_hints
+        )
         t1 = time.perf_counter()
         p2p = refine(state, config.refine, inner)
         t2 = time.perf_counter()
@@ -301,6 +318,7 @@ def match(
                 pr.p2p = p2p
         result.timings["total"] = time.perf_counter() - t0
     result.pins = list(pins)
+    result.hints = list(hints)
     reporter.emit(
         "done",
         outer=len(state.energy_history),

@@ -42,6 +42,9 @@ def target_region(state: SolverState, i: int, rings: int) -> NDArray | None:
     pins = getattr(state, "pins", None)
     if pins:
         mask[pins.targets[i]] = True
+    hints = getattr(state, "hints", None)
+    if hints:
+        mask = hints.target(i, mask, state.full, state.parts)
     return mask if mask.sum() >= 3 else None
 
 

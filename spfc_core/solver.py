@@ -45,6 +45,7 @@ from .dataterm import (
     pointmap_from_q,
 )
 from .errors import Cancelled, InputError
+from .hints import HintSet
 from .madmm import solve_q
 from .mesh import Shape, normalize_together
 from .pins import PinSet
@@ -98,6 +99,8 @@ class SolverState:
         empty when off, ``None`` for a part without a usable placement).
     pins : PinSet or None
         The user's pins in these shapes' indices (:mod:`spfc_core.pins`); None without pins.
+    hints : HintSet or None
+        The user's region hints in these shapes' indices (:mod:`spfc_core.hints`).
     energy_history : list of dict
     timings : dict
     """
@@ -124,6 +127,7 @@ class SolverState:
     descriptors: tuple[NDArray, list[NDArray]] | None = None
     proposal_placements: list = field(default_factory=list)
     pins: PinSet | None = None
+    hints: HintSet | None = None
 
 
 def eta_of(z: NDArray) -> NDArray:
@@ -383,17 +387,19 @@ def _pinned_masks(
     pinned full vertices belong to it (:mod:`spfc_core.pins`)."""
     from .proposals import regions_from_scores
 
-    pins = state.pins
+    pins, hints = state.pins, state.hints
     scores = np.array(scores, dtype=np.float64)
     for i, mask in enumerate(reach):
         if mask is not None:
             scores[i] = np.where(mask, scores[i], 0.0)
+    if hints:
+        scores = hints.restrict_scores(scores, hints.reach_masks(state.full, state.parts))
     masks = regions_from_scores(scores, areas, state.full.mass, joint=joint)
     if pins:
         for i, t in enumerate(pins.targets):
             masks[:, t] = False
             masks[i, t] = True
-    return masks
+    return hints.impose(masks) if hints else masks
 
 
 def pinned_proposal_Z(state: SolverState, cfg: SolverConfig) -> NDArray:
@@ -431,12 +437,15 @@ def relocalised_Z(state: SolverState, cfg: SolverConfig, cancel=None) -> NDArray
     full = state.full
     pins = state.pins
     reach = pins.reach_masks(full, state.parts) if pins else [None] * len(state.parts)
+    hints = state.hints
     scores = []
     for i, part in enumerate(state.parts):
         region = full.grow(state.etas[i + 1] > 0.5, cfg.reloc_rings)
         if reach[i] is not None:
             region &= reach[i]
             region[pins.targets[i]] = True
+        if hints:
+            region = hints.target(i, region, full, state.parts)
         if region.sum() < 3:
             region = None
         p2p = pointmap_from_q(
@@ -455,6 +464,7 @@ def relocalised_Z(state: SolverState, cfg: SolverConfig, cancel=None) -> NDArray
         placed = [
             (i < len(state.proposal_placements) and state.proposal_placements[i] is not None)
             or (pins is not None and len(pins.rows[i]) > 0)
+            or (hints is not None and hints.has(i))
             for i in range(len(state.parts))
         ]
         w = np.where(placed, cfg.reloc_blend_placed, cfg.reloc_blend)[:, None]
@@ -630,6 +640,7 @@ def solve(
     cfg: SolverConfig | None = None,
     reporter: Reporter | None = None,
     pins: PinSet | None = None,
+    hints: HintSet | None = None,
 ) -> SolverState:
     """Run Algorithm 1.
 
@@ -644,6 +655,9 @@ def solve(
     pins : PinSet, optional
         The user's pins in these shapes' vertex indices: landmark descriptors, the pinned
         parts' initial regions and reach, and fixed points of every map (:mod:`spfc_core.pins`).
+    hints : HintSet, optional
+        The user's region hints in the full shape's vertex indices: initial regions, the
+        re-localisations and a soft constraint of the z-step (:mod:`spfc_core.hints`).
 
     Returns
     -------
@@ -694,6 +708,11 @@ def solve(
 
         seg_cfg = dataclasses.replace(seg_cfg, partition_weight=0.0)
     segmentation = SegmentationTerms(full_n, np.array([p.area for p in parts_n]), seg_cfg)
+    if hints:
+        from .hints import HintPenalty
+
+        state.hints = hints
+        segmentation = HintPenalty(hints, full_n, cfg.hint_weight, segmentation)
     state.timings["setup"] = time.perf_counter() - t0
 
     # Algorithm 1. Initial indicators without ground truth (cfg.init):
@@ -709,6 +728,10 @@ def solve(
         state.Z = proposal_Z(state, G, F, cfg, check=reporter.check)
         if pins:
             state.Z = pinned_proposal_Z(state, cfg)
+        if hints:
+            from .hints import hinted_proposal_Z
+
+            state.Z = hinted_proposal_Z(state, G, F, cfg, check=reporter.check)
         state.etas = eta_of(state.Z)
         state.timings["proposal"] = time.perf_counter() - t1
         q_energy = _q_step(state, A, G_data, cfg, reporter, outer=0)
@@ -777,6 +800,8 @@ def solve(
         region = full_n.grow(state.etas[i + 1] > 0.5, 3)
         if pins:
             region[pins.targets[i]] = True
+        if hints:
+            region = hints.target(i, region, full_n, parts_n)
         if region.sum() < 3:
             region = None
         p2p = pointmap_from_q(
