@@ -195,15 +195,23 @@ def run_match(
     callback: Callable[[Snapshot], Any] | None,
     cancel: threading.Event,
     pins: Sequence[Any] | None = None,
+    hints: Sequence[Any] | None = None,
 ) -> RunOutput:
     """:func:`spfc_core.pipeline.match`, then the evaluation when a part has ground truth.
 
     ``pins``: (part, part_vertex, full_vertex) triples in file vertex order
     (:mod:`spfc_core.pins`). Raises :class:`~spfc_core.errors.Cancelled` when ``cancel`` is
-    set, even after the match.
+    set, even after the match. ``hints``: (part or None, full_vertex, kind) rows
+    (:mod:`spfc_core.hints`).
     """
     result = _pipeline.match(
-        full, list(parts), config, callback=callback, cancel=cancel, pins=pins or None
+        full,
+        list(parts),
+        config,
+        callback=callback,
+        cancel=cancel,
+        pins=pins or None,
+        hints=hints or None,
     )
     output = RunOutput(result=result)
     if any(g is not None for g in gts):
@@ -278,6 +286,7 @@ def make_job(
     gts: Sequence[GroundTruth | None],
     child_setup: Callable[[], Any] | None = None,
     pins: Sequence[Any] = (),
+    hints: Sequence[Any] = (),
 ) -> dict[str, Any]:
     """What the child needs: shapes as plain arrays, the config, the ground truths, the pins
     (plain (part, part_vertex, full_vertex) triples, file vertex order).
@@ -293,6 +302,9 @@ def make_job(
         "child_setup": child_setup,
         "snapshot_interval_s": SNAPSHOT_INTERVAL_S,
         "pins": [(int(a), int(b), int(c)) for a, b, c in pins],
+        "hints": [
+            (h.part, int(h.full_vertex), h.kind) if hasattr(h, "kind") else tuple(h) for h in hints
+        ],
     }
 
 
@@ -453,7 +465,14 @@ def child_main() -> None:
         )
         try:
             output = run_match(
-                full, parts, job["config"], job["gts"], throttle, cancel, job.get("pins")
+                full,
+                parts,
+                job["config"],
+                job["gts"],
+                throttle,
+                cancel,
+                job.get("pins"),
+                job.get("hints"),
             )
         finally:
             throttle.flush()

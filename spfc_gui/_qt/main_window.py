@@ -39,6 +39,7 @@ from .display import Display
 from .display_bar import DisplayBar
 from .gcfreeze import freeze_long_lived_objects, is_frozen
 from .grab import grab_with_views, write_png
+from .hints_tool import HintsTool
 from .inspection import legend_error, legend_tpfpfn
 from .menus import build_menus
 from .panels import InspectionPanel, RunPanel
@@ -127,6 +128,7 @@ class MainWindow(QMainWindow):
         self.resizeDocks([self.run_dock], [DOCK_WIDTH], Qt.Orientation.Horizontal)
         self._build_display_bar()
         build_menus(self)
+        self.hints_tool = HintsTool(self)
         self.counts_label = QLabel(self)
         self.statusBar().addPermanentWidget(self.counts_label, stretch=1)
         self._live_timer = QTimer(self)
@@ -477,7 +479,14 @@ class MainWindow(QMainWindow):
             self.show_error("Cannot match", str(exc))
             return False
         self.model.clear_result()
-        self.runner.start(full, parts, config, self.model.gts, self.app_model.pins.for_match())
+        self.runner.start(
+            full,
+            parts,
+            config,
+            self.model.gts,
+            self.app_model.pins.for_match(),
+            hints=self.app_model.region_hints.for_match(),
+        )
         self._set_running(True)
         self.run_panel.set_progress(None, STARTING_MESSAGE, STARTING_MESSAGE)
         self._live_timer.setInterval(LIVE_INTERVAL_MS)
@@ -634,7 +643,9 @@ class MainWindow(QMainWindow):
     # ---- picking -------------------------------------------------------------------------
 
     def _on_pick(self, view: ShapeView, vertex: int) -> None:
-        if self.pin_mode:
+        if self.hints_tool.brushing and view is self.full_view:
+            self.hints_tool.paint(vertex)
+        elif self.pin_mode:
             self.place_pin(view, vertex)
         elif view is self.full_view:
             self.pick_full_vertex(vertex)

@@ -76,15 +76,16 @@ class RunController(QObject):
         config: MatchConfig,
         gts: Sequence[GroundTruth | None],
         pins: Sequence = (),
+        hints: Sequence = (),
     ) -> None:
         """Start a run in a worker thread (the previous run's end is shown first); ``pins``
-        go to ``match(pins=...)``."""
+        and ``hints`` go to ``match(pins=..., hints=...)``."""
         if self.thread is None and self.steps.busy:
             self.steps.run_all()
         if self.busy or self.run.is_running:
             raise RuntimeError("a run is still on")
         self.run.start(config)
-        self.worker = MatchWorker(full, parts, config, gts, pins=pins)
+        self.worker = MatchWorker(full, parts, config, gts, pins=pins, hints=hints)
         q = Qt.ConnectionType.QueuedConnection
         self.worker.snapshot.connect(self._on_snapshot, q)
         self.worker.finished.connect(self._on_finished, q)

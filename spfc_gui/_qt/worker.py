@@ -120,9 +120,11 @@ class MatchWorker(QObject):
         in_process: bool = False,
         child_setup: Callable[[], Any] | None = None,
         pins: Sequence[Any] = (),
+        hints: Sequence[Any] = (),
     ) -> None:
         super().__init__()
         self._pins = list(pins)
+        self._hints = list(hints)
         self._full, self._parts, self._config = full, list(parts), config
         self._gts = list(gts)
         self._in_process = bool(in_process)
@@ -180,6 +182,7 @@ class MatchWorker(QObject):
                 self.snapshot.emit,
                 self._cancel,
                 self._pins,
+                self._hints,
             )
         except Cancelled:
             self.cancelled.emit()
@@ -194,7 +197,13 @@ class MatchWorker(QObject):
     def _run_child(self) -> None:
         proc = SolverProcess(
             make_job(
-                self._full, self._parts, self._config, self._gts, self._child_setup, self._pins
+                self._full,
+                self._parts,
+                self._config,
+                self._gts,
+                self._child_setup,
+                self._pins,
+                hints=self._hints,
             )
         )
         try:

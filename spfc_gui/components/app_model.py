@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from .display_mode import DisplayModel
+from .hints import HintsModel
 from .picks import PickModel
 from .pins import PinsModel
 from .problem import ProblemModel
@@ -33,8 +34,10 @@ class AppModel:
     pins : PinsModel
         The user's pins (session files store them as an (n, 3) array).
     display : DisplayModel
+    region_hints : HintsModel
+        The region hints the user brushes on the full shape.
     hints : (m, n_full) bool ndarray or None
-        Region hints "part i is here", kept for session files.
+        Region hints "part i is here" as session files store them (``region_hints``'s).
     hints_null : (n_full,) bool ndarray or None
         Region hints "no part here".
     unsaved : bool
@@ -47,8 +50,7 @@ class AppModel:
         self.picks = PickModel(self.problem)
         self.pins = PinsModel(self.problem)
         self.display = DisplayModel()
-        self.hints: np.ndarray | None = None
-        self.hints_null: np.ndarray | None = None
+        self.region_hints = HintsModel(self.problem)
         self.unsaved = False
         self.problem.full_changed.connect(self._problem_changed)
         self.problem.parts_changed.connect(self._problem_changed)
@@ -60,9 +62,25 @@ class AppModel:
         self.run.reset()
         self.picks.clear()
         self.pins.reset()
-        self.hints = self.hints_null = None  # they index the old shapes
+        self.region_hints.reset()  # they index the old shapes
         if self.display.only_part is not None and self.display.only_part >= self.problem.n_parts:
             self.display.set_only_part(None)
+
+    @property
+    def hints(self) -> np.ndarray | None:
+        return self.region_hints.as_arrays()[0]
+
+    @hints.setter
+    def hints(self, here: np.ndarray | None) -> None:
+        self.region_hints.restore(here, self.region_hints.as_arrays()[1])
+
+    @property
+    def hints_null(self) -> np.ndarray | None:
+        return self.region_hints.as_arrays()[1]
+
+    @hints_null.setter
+    def hints_null(self, none: np.ndarray | None) -> None:
+        self.region_hints.restore(self.region_hints.as_arrays()[0], none)
 
     def _result_changed(self, *_args) -> None:
         self.display.set_evaluated(self.problem.is_evaluated)
