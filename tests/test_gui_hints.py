@@ -144,3 +144,26 @@ def test_contradicting_masks_from_a_file_are_cleared(app):
     assert app.region_hints.here[0, 2]
     with pytest.raises(HintError, match="do not fit the problem"):
         app.region_hints.restore(np.zeros((3, n), bool), None)
+
+
+def test_the_solver_process_job_carries_the_hints():
+    import pickle
+    import threading
+
+    from spfc_core.hints import simulate_hints
+    from spfc_core.pipeline import fast_test_config
+    from spfc_gui.solver_process import make_job, run_match
+
+    from .test_bench import capsule
+
+    full = capsule()
+    part, ids = full.submesh(full.vertices[:, 2] < -0.2, name="bottom")
+    hints = simulate_hints(full, [part], [np.asarray(ids)], 1)
+    cfg = fast_test_config()
+    job = pickle.loads(pickle.dumps(make_job(full, [part], cfg, [None], hints=hints)))
+    assert job["hints"] == [(0, h.full_vertex, "here") for h in hints]
+    out = run_match(full, [part], cfg, [None], None, threading.Event(), None, job["hints"])
+    assert out.result.hints == hints
+    assert np.all(
+        out.result.parts[0].eta[full.from_file_index([h.full_vertex for h in hints])] > 0.5
+    )

@@ -66,9 +66,11 @@ def test_place_delete_undo_pins_with_markers(window):
 
 def test_match_gets_the_pins(window, monkeypatch):
     seen = {}
-    monkeypatch.setattr(
-        window.runner, "start", lambda full, parts, config, gts, pins=(): seen.update(pins=pins)
-    )
+
+    def fake_start(full, parts, config, gts, pins=(), **_):
+        seen.update(pins=pins)
+
+    monkeypatch.setattr(window.runner, "start", fake_start)
     monkeypatch.setattr(window, "_set_running", lambda on: None)
     monkeypatch.setattr(window, "show_error", lambda *a: pytest.fail(f"error dialog: {a}"))
     # the icosphere's caps are too small for the default k; the size check is not tested here
