@@ -23,7 +23,6 @@ from spfc_core.hints import (
     simulate_hints,
     write_hints_csv,
 )
-from spfc_core.iou import region_iou
 from spfc_core.mesh import Shape, load_mesh
 from spfc_core.pins import Pin
 from spfc_core.pipeline import fast_test_config, match
@@ -221,15 +220,19 @@ def _flipped_error_iou(full, gt, res):
     p2p = res.p2p[0]
     flipped = float(np.mean(np.sign(v[p2p, 2]) != np.sign(v[gt, 2])))
     error = float(np.linalg.norm(v[p2p] - v[gt], axis=1).mean())
-    iou = region_iou(full, res.parts[0].eta > 0.5, gt_region(full, gt))
-    return flipped, error, iou
+    # vertex-set IoU: the capsule's long band triangles give its rim vertices most of the
+    # area, so an area-weighted IoU says little here
+    truth = gt_region(full, gt, rings=0)
+    pred = res.parts[0].eta > 0.5
+    iou = np.count_nonzero(pred & truth) / np.count_nonzero(pred | truth)
+    return flipped, error, float(iou)
 
 
 def test_unhinted_symmetric_problem_goes_wrong(symmetric_problem):
     full, part, gt = symmetric_problem
     res = match(full, [part], fast_test_config())
     flipped, error, iou = _flipped_error_iou(full, gt, res)
-    assert flipped > 0.5 and error > 1.5 and iou < 0.3  # measured 0.84, 2.36, 0.08
+    assert flipped > 0.5 and error > 1.5 and iou < 0.4  # measured 0.84, 2.36, 0.28
     assert res.hints == []
 
 
@@ -239,7 +242,7 @@ def test_one_brush_stroke_fixes_the_symmetric_problem(symmetric_problem):
     assert 10 < len(hints) < part.n_vertices // 4  # a dab, not the whole region
     res = match(full, [part], fast_test_config(), hints=hints)
     flipped, error, iou = _flipped_error_iou(full, gt, res)
-    assert flipped < 0.05 and error < 0.5 and iou > 0.6  # measured 0.00, 0.25, 0.83
+    assert flipped < 0.05 and error < 0.5 and iou > 0.75  # measured 0.00, 0.25, 0.86
     hinted = full.from_file_index(np.array([h.full_vertex for h in hints]))
     assert np.all(res.parts[0].eta[hinted] > 0.5)
     assert res.hints == hints
@@ -268,10 +271,12 @@ def test_match_refuses_bad_hints_before_any_work(monkeypatch):
         match(full, [part], fast_test_config(), hints=[(3, 0, "here")])
 
 
-def test_working_resolution_carries_hints(symmetric_problem):
-    full, part, gt = symmetric_problem
+def test_working_resolution_carries_hints():
+    full = capsule(count=40)  # ~1600 vertices, solved on 1000
+    part, ids = full.submesh(full.vertices[:, 2] < -0.2, name="bottom")
+    gt = np.asarray(ids)
     cfg = fast_test_config()
-    cfg.working_vertices = 300
+    cfg.working_vertices = 1000
     hints = simulate_hints(full, [part], [gt], strokes=1)
     res = match(full, [part], cfg, hints=hints)
     assert res.working_resolution is not None
