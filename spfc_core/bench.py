@@ -253,18 +253,21 @@ def _load_gt(path: str, fmt: str, full, part):
     return load_ground_truth(path, full, part)
 
 
-def _match(full, parts, config, callback=None, cancel=None, pins=None):
+def _match(full, parts, config, callback=None, cancel=None, pins=None, hints=None):
     """Indirection so tests can count or replace calls of the pipeline."""
     from .pipeline import match
 
-    return match(full, parts, config, callback=callback, cancel=cancel, pins=pins)
+    return match(full, parts, config, callback=callback, cancel=cancel, pins=pins, hints=hints)
 
 
-def run_problem(prob: Problem, config_dict: dict[str, Any], n_pins: int = 0) -> dict[str, Any]:
+def run_problem(
+    prob: Problem, config_dict: dict[str, Any], n_pins: int = 0, n_hints: int = 0
+) -> dict[str, Any]:
     """Load, match and evaluate one problem; return its row (see :func:`summarize_rows`).
 
     ``n_pins`` pins per part are placed from the ground truth (:func:`spfc_core.pins.
-    simulate_pins`, as a user would: far apart) and given to the match."""
+    simulate_pins`, as a user would: far apart) and given to the match; ``n_hints`` brush
+    dabs per part of "part i is here" hints likewise (:func:`spfc_core.hints.simulate_hints`)."""
     from .evaluate import evaluate_result
     from .pins import simulate_pins
 
@@ -273,10 +276,12 @@ def run_problem(prob: Problem, config_dict: dict[str, Any], n_pins: int = 0) -> 
     t1 = time.perf_counter()
     cfg = MatchConfig.from_dict(config_dict)
     pins = simulate_pins(lp.full, lp.parts, [g.vertex_map for g in lp.gts], n_pins)
-    if n_pins > 0:
-        result = _match(lp.full, lp.parts, cfg, pins=pins)
-    else:
-        result = _match(lp.full, lp.parts, cfg)
+    extra: dict[str, Any] = {"pins": pins} if n_pins > 0 else {}
+    if n_hints > 0:
+        from .hints import simulate_hints
+
+        extra["hints"] = simulate_hints(lp.full, lp.parts, [g.vertex_map for g in lp.gts], n_hints)
+    result = _match(lp.full, lp.parts, cfg, **extra)
     t2 = time.perf_counter()
     ev = evaluate_result(
         lp.full,
@@ -325,6 +330,8 @@ def run_problem(prob: Problem, config_dict: dict[str, Any], n_pins: int = 0) -> 
         "timings": dict(result.timings),
         "n_pins": len(pins),
     }
+    if n_hints > 0:
+        row["n_hint_vertices"] = len(extra["hints"])
     if "symmetric_mean_geodesic_error" in al:
         row["symmetric_mean_geodesic_error"] = al["symmetric_mean_geodesic_error"]
     for prow, pres in zip(row["parts"], result.parts, strict=True):
@@ -352,10 +359,12 @@ def _worker_init() -> None:
         pass
 
 
-def _run_guarded(prob: Problem, config_dict: dict[str, Any], n_pins: int = 0) -> dict[str, Any]:
+def _run_guarded(
+    prob: Problem, config_dict: dict[str, Any], n_pins: int = 0, n_hints: int = 0
+) -> dict[str, Any]:
     """:func:`run_problem`, turning exceptions into a picklable failure record."""
     try:
-        return run_problem(prob, config_dict, n_pins)
+        return run_problem(prob, config_dict, n_pins, n_hints)
     except KeyboardInterrupt:
         raise
     except Exception as exc:  # a benchmark keeps going when one problem fails
@@ -401,6 +410,7 @@ def run_bench(
     compare: Sequence[str | Path] = (),
     progress: Callable[[str, dict[str, Any]], None] | None = None,
     pins: int = 0,
+    hints: int = 0,
 ) -> dict[str, Any]:
     """Run (or resume) a benchmark and write ``problems/``, ``summary.json`` and ``curve.png``.
 
@@ -423,6 +433,8 @@ def run_bench(
         ``"failed"`` after every problem.
     pins : int
         Pins per part placed from the ground truth (``spfc bench --pins N``; 0 = none).
+    hints : int
+        Brush dabs of region hints per part from the ground truth (``spfc bench --hints N``).
 
     Returns
     -------
@@ -449,6 +461,10 @@ def run_bench(
     fingerprint = _jsonable({"spec": spec.key(), "method": method, "config": cfg_dict})
     if pins:
         fingerprint["pins"] = int(pins)
+    if hints < 0:
+        raise InputError("--hints", f"must be a number of brush dabs per part >= 0, got {hints}")
+    if hints:
+        fingerprint["hints"] = int(hints)
     pdir = out / "problems"
     try:
         pdir.mkdir(parents=True, exist_ok=True)
@@ -480,7 +496,7 @@ def run_bench(
 
     if jobs <= 1 or len(todo) <= 1:
         for prob in todo:
-            finish(_run_guarded(prob, cfg_dict, pins))
+            finish(_run_guarded(prob, cfg_dict, pins, hints))
     else:
         import multiprocessing as mp
 
@@ -494,7 +510,7 @@ def run_bench(
         )
         try:
             try:
-                futs = [ex.submit(_run_guarded, prob, cfg_dict, pins) for prob in todo]
+                futs = [ex.submit(_run_guarded, prob, cfg_dict, pins, hints) for prob in todo]
             finally:
                 for v, val in saved_env.items():
                     if val is None:
@@ -544,6 +560,7 @@ def run_bench(
         versions=package_versions(),
         jobs=int(jobs),
         pins=int(pins),
+        hints=int(hints),
         n_failed=len(failed),
         failed=[{"name": f["name"], "error": f["error"]} for f in failed],
         problems=[{k: v for k, v in r.items() if k != "curve"} for r in ordered],

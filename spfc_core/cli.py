@@ -361,6 +361,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             compare=args.compare or (),
             progress=progress,
             pins=args.pins,
+            hints=args.hints,
         )
     finally:
         if bar is not None:
@@ -628,6 +629,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="simulated pins: N pins per part placed from the ground truth as a user would, "
         "far apart (farthest-point sampling among the part's vertices with a ground truth); "
         "summary.json records N (default: 0, no pins)",
+    )
+    p.add_argument(
+        "--hints",
+        type=int,
+        default=0,
+        metavar="N",
+        help="simulated region hints: N brush dabs per part of 'part i is here', placed far "
+        "apart on the part's ground-truth region (radius 0.05 sqrt(area)); summary.json "
+        "records N (default: 0, no hints)",
     )
     p.add_argument("--method", choices=METHODS, default="spfc", help="method to benchmark")
     p.add_argument(

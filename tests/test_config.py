@@ -77,6 +77,7 @@ BAD = [
     ("solver.reloc_zoomout", None, FLAG),
     ("solver.reloc_zoomout_step", 0, INT_GE1),
     ("solver.reloc_z", float("inf"), NONNEG),
+    ("solver.hint_weight", -1.0, NONNEG),
     ("solver.descriptors.kind", "bogus", "'shot' or 'wks'"),
     ("solver.descriptors.shot_radius", 0.0, POS),
     ("solver.descriptors.shot_bins", 0, INT_GE1),

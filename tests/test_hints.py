@@ -339,3 +339,20 @@ def test_simulated_hints_lie_in_the_true_regions(symmetric_problem):
     region[gt] = True
     assert all(h.part == 0 and region[full.file_to_vertex[h.full_vertex]] for h in hints)
     assert len(hints) > len(simulate_hints(full, [part], [gt], strokes=1))
+
+
+def test_bench_hints_rows_and_summary(tmp_path):
+    data = tmp_path / "data"
+    full, parts, gts = write_capsule_problem(data, 0.4, 0, tag="a")
+    rel = lambda ps: ";".join(p.name for p in ps)  # noqa: E731
+    csv_path = data / "pairs.csv"
+    csv_path.write_text(f"name,full,parts,gts,format\na,{full.name},{rel(parts)},{rel(gts)},map\n")
+    out = tmp_path / "bench"
+    argv = ["bench", "pairs", "--root", str(csv_path), "-o", str(out), "--quiet", "--hints", "2"]
+    assert cli.main([*argv, "--config", str(fast_config_file(tmp_path))]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["hints"] == 2 and summary["pins"] == 0
+    assert summary["problems"][0]["n_hint_vertices"] > 0
+    # another N into the same folder is another run: refused
+    argv[-1] = "1"
+    assert cli.main([*argv, "--config", str(fast_config_file(tmp_path))]) == 2
