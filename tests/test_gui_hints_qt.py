@@ -116,3 +116,22 @@ def test_match_gets_the_hints(window, monkeypatch):
     window._on_pick(window.full_view, top)
     assert window.start_match()
     assert seen["hints"] == window.app_model.region_hints.for_match() and seen["hints"]
+
+
+def test_a_saved_session_reopens_with_the_hints_shown(window, tmp_path, monkeypatch):
+    monkeypatch.setattr(window, "show_error", lambda *a: pytest.fail(f"error dialog: {a}"))
+    tool, hints = window.hints_tool, window.app_model.region_hints
+    tool.action_brush.setChecked(True)
+    tool.size_actions["large"].trigger()
+    window._on_pick(window.full_view, int(np.argmax(window.model.full.vertices[:, 2])))
+    _target(window, "No part here").trigger()
+    window._on_pick(window.full_view, int(np.argmin(window.model.full.vertices[:, 0])))
+    shown = [a.copy() for a in tool.shown]
+    path = tmp_path / "hints.spfc"
+    assert window.save_session(path) == path
+    tool.action_clear_all.trigger()
+    assert len(tool.shown[0]) == 0
+    assert window.open_session(path)
+    np.testing.assert_array_equal(tool.shown[0], shown[0])
+    np.testing.assert_array_equal(tool.shown[1], shown[1])
+    assert HINTS_ACTOR in window.full_view.plotter.actors and not hints.can_undo
