@@ -623,10 +623,11 @@ def simulate_hints(
     strokes: int,
     radius: float = 0.05,
 ) -> list[Hint]:
-    """ "Part i is here" hints from the ground truth, brushed as a user would: ``strokes``
-    dabs per part at far-apart places of the part (farthest-point samples of its vertices
-    with a ground truth, the first nearest their centroid), each marking the ground-truth
-    region's full vertices within ``radius · sqrt(area(full))`` (Euclidean) of the dab.
+    """Simulated "part i is here" hints from the ground truth, brushed as a user would:
+    ``strokes`` dabs per part at far-apart places of the part (farthest-point samples of its
+    vertices with a ground truth, the first nearest their centroid), each marking the
+    ground-truth region's full vertices within ``radius · sqrt(area(full))`` (Euclidean) of
+    the dab.
 
     Parameters
     ----------

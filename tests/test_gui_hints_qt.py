@@ -135,3 +135,12 @@ def test_a_saved_session_reopens_with_the_hints_shown(window, tmp_path, monkeypa
     np.testing.assert_array_equal(tool.shown[0], shown[0])
     np.testing.assert_array_equal(tool.shown[1], shown[1])
     assert HINTS_ACTOR in window.full_view.plotter.actors and not hints.can_undo
+
+
+def test_brush_and_pin_mode_exclude_each_other(window):
+    tool = window.hints_tool
+    tool.action_brush.setChecked(True)
+    window.action_pin_mode.setChecked(True)
+    assert not tool.brushing
+    tool.action_brush.setChecked(True)
+    assert not window.action_pin_mode.isChecked()

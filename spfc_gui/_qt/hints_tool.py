@@ -60,6 +60,9 @@ class HintsTool(QObject):
         window._observe(window.model.parts_changed, lambda _shapes: self._fill_targets())
         window._observe(window.model.full_changed, lambda _shape: self._on_hints_changed())
         window.full_view.plotter.interactor.installEventFilter(self)
+        window.action_pin_mode.toggled.connect(
+            lambda on: self.action_brush.setChecked(False) if on else None
+        )
         self._fill_targets()
         self._on_hints_changed()
 
