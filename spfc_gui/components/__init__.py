@@ -12,6 +12,7 @@ module            model
 ``history``       :class:`History`: the bounded frame record of a run
 ``picks``         :class:`PickModel`: the picked vertex and its correspondence
 ``display_mode``  :class:`DisplayModel`: display mode, transfer, part filter, linked cameras
+``hints``         :class:`HintsModel`: region hints brushed on the full shape, undo / redo
 ``inspection``    rows of the inspection table (per part, pooled, mean over parts)
 ``app_model``     :class:`AppModel`: all of the above for one window, kept consistent
 ``session``       session files: :func:`save_session`, :func:`open_session`, :func:`apply_session`
@@ -21,6 +22,7 @@ module            model
 from .app_model import AppModel
 from .display_mode import OVERLAYS, TRANSFERS, DisplayModel
 from .events import Event, EventedList
+from .hints import HintsModel
 from .history import Frame, History
 from .inspection import InspectionRow, inspection_rows, pooled_summary
 from .picks import Pick, PickModel, nearest_match
@@ -36,6 +38,7 @@ __all__ = [
     "Event",
     "EventedList",
     "Frame",
+    "HintsModel",
     "History",
     "InspectionRow",
     "Pick",
