@@ -12,6 +12,7 @@ import logging
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -96,6 +97,9 @@ class MatchResult:
         (:mod:`spfc_core.resolution`); None at input resolution.
     pins : list of Pin
         The pins the match used (file vertex order; :mod:`spfc_core.pins`).
+    warm_start : WarmStart or None
+        The solver's precomputations a re-match of one part reuses
+        (:mod:`spfc_core.rematch`; ``match(keep_warm_start=True)``), else None.
     """
 
     parts: list[PartResult]
@@ -107,6 +111,7 @@ class MatchResult:
     scale: float = 1.0
     working_resolution: dict | None = None
     pins: list[Pin] = field(default_factory=list)
+    warm_start: Any = field(default=None, repr=False, compare=False)
 
     @property
     def p2p(self) -> list[NDArray[np.int64]]:
@@ -215,6 +220,7 @@ def match(
     callback: Callable[[Snapshot], None] | None = None,
     cancel: CancelLike = None,
     pins: Sequence[Pin] | None = None,
+    keep_warm_start: bool = False,
 ) -> MatchResult:
     """Match parts to a full shape: solver then refinement.
 
@@ -235,6 +241,10 @@ def match(
         (:mod:`spfc_core.pins`): every pinned vertex maps to its pin, and the pins steer the
         descriptors, the localisation and the refinement. Bad pins raise
         :class:`~spfc_core.pins.PinError`.
+    keep_warm_start : bool
+        Keep the normalised shapes (with their eigenpairs) and descriptors in
+        ``MatchResult.warm_start`` for :func:`spfc_core.rematch.rematch_part` (input
+        resolution only; tens of MB for a 10k-vertex problem).
 
     Returns
     -------
@@ -301,6 +311,10 @@ def match(
                 pr.p2p = p2p
         result.timings["total"] = time.perf_counter() - t0
     result.pins = list(pins)
+    if keep_warm_start and working is None:
+        from .rematch import WarmStart
+
+        result.warm_start = WarmStart.from_state(state, config.solver.descriptors)
     reporter.emit(
         "done",
         outer=len(state.energy_history),

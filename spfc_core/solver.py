@@ -98,6 +98,9 @@ class SolverState:
         empty when off, ``None`` for a part without a usable placement).
     pins : PinSet or None
         The user's pins in these shapes' indices (:mod:`spfc_core.pins`); None without pins.
+    allowed : list of (n,) bool ndarray or None
+        Where each part's region may lie (None or empty: anywhere); a re-match of one part
+        (:mod:`spfc_core.rematch`) keeps it off the fixed parts' regions.
     energy_history : list of dict
     timings : dict
     """
@@ -124,6 +127,7 @@ class SolverState:
     descriptors: tuple[NDArray, list[NDArray]] | None = None
     proposal_placements: list = field(default_factory=list)
     pins: PinSet | None = None
+    allowed: list[NDArray | None] = field(default_factory=list)
 
 
 def eta_of(z: NDArray) -> NDArray:
@@ -388,7 +392,13 @@ def _pinned_masks(
     for i, mask in enumerate(reach):
         if mask is not None:
             scores[i] = np.where(mask, scores[i], 0.0)
+    for i, mask in enumerate(state.allowed):
+        if mask is not None:
+            scores[i] = np.where(mask, scores[i], 0.0)
     masks = regions_from_scores(scores, areas, state.full.mass, joint=joint)
+    for i, mask in enumerate(state.allowed):
+        if mask is not None:
+            masks[i] &= mask
     if pins:
         for i, t in enumerate(pins.targets):
             masks[:, t] = False
@@ -437,6 +447,10 @@ def relocalised_Z(state: SolverState, cfg: SolverConfig, cancel=None) -> NDArray
         if reach[i] is not None:
             region &= reach[i]
             region[pins.targets[i]] = True
+        if i < len(state.allowed) and state.allowed[i] is not None:
+            region &= state.allowed[i]
+            if pins:
+                region[pins.targets[i]] = True
         if region.sum() < 3:
             region = None
         p2p = pointmap_from_q(
@@ -593,7 +607,12 @@ def _z_step(
             message=f"z-step {it[0]}",
         )
 
-    bounds = [(-Z_MAX, Z_MAX)] * state.Z.size
+    lower = np.full(state.Z.shape, -Z_MAX)
+    upper = np.full(state.Z.shape, Z_MAX)
+    for i, mask in enumerate(state.allowed):
+        if mask is not None:  # a part outside its bounds is held at η ≈ 0
+            upper[i + 1, ~mask] = -Z_MAX
+    bounds = so.Bounds(lower.ravel(), upper.ravel())
     res = so.minimize(
         objective,
         state.Z.ravel(),
@@ -773,20 +792,35 @@ def solve(
         prev = total
     state.timings["solver_loop"] = time.perf_counter() - t1
 
-    for i in range(len(parts_n)):
-        region = full_n.grow(state.etas[i + 1] > 0.5, 3)
+    state.p2p, state.C = final_maps(state)
+    return state
+
+
+def final_maps(state: SolverState) -> tuple[list[NDArray], list[NDArray]]:
+    """The solver's point maps (nearest neighbour in the new bases, into each part's region
+    grown by 3 rings, the pins imposed) and functional maps ``C_i`` from its ``Q_i``.
+
+    Returns
+    -------
+    p2p : list of (n_i,) int64 ndarray
+    C : list of (k, k) ndarray
+    """
+    pins = state.pins
+    maps, fmaps = [], []
+    for i in range(len(state.parts)):
+        region = state.full.grow(state.etas[i + 1] > 0.5, 3)
         if pins:
             region[pins.targets[i]] = True
         if region.sum() < 3:
             region = None
         p2p = pointmap_from_q(
-            state.Q[i], state.evecs_parts[i], evecs_full, state.r[i], target_mask=region
+            state.Q[i], state.evecs_parts[i], state.evecs_full, state.r[i], target_mask=region
         )
         if pins:
             p2p[pins.rows[i]] = pins.targets[i]
-        state.p2p.append(p2p)
-        state.C.append(functional_map_from_q(state.Q[i]))
-    return state
+        maps.append(p2p)
+        fmaps.append(functional_map_from_q(state.Q[i]))
+    return maps, fmaps
 
 
 __all__ = ["SolverState", "ZStep", "solve", "eta_of", "z_of", "Cancelled"]

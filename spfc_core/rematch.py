@@ -1,0 +1,465 @@
+"""Re-match one part of a finished match, the other parts fixed as context.
+
+When one part came out wrong (or the user pinned it, replaced its mesh or changed the
+config), :func:`rematch_part` re-solves that part alone and keeps every other part's result
+as it was. The fixed parts' regions stay occupied: the changed part's region is chosen among
+the full-shape vertices that no fixed part claims (``{η_j > ½}`` for every ``j ≠ i``; the
+changed part's own pinned full vertices are always allowed). The stages are the pipeline's,
+on a one-part :class:`~spfc_core.solver.SolverState` whose ``allowed`` mask bounds the
+relocalisation, the region assignment and the z-step:
+
+1. initial region: the part's current region ``{η_i > ½}`` within the allowed vertices
+   (*warm*), or its descriptor-vote proposal there (*reset*: its mesh changed, or less than
+   :data:`WARM_MIN_AREA` of its area is left of its current region); with
+   pins, the pinned proposal (:func:`~spfc_core.solver.pinned_proposal_Z`);
+2. Q-step (MADMM) from the current ``Q_i`` (warm, ``q_maxiter_warm`` iterations) or from the
+   identity (reset, the full budget);
+3. ``solver.max_outer`` times: relocalisation, z-step of the part and the null row, Q-step;
+4. the configured refinement (:mod:`spfc_core.refine`) of the part, its confidence.
+
+What is warm-started: the region indicator ``z_i`` and the basis change ``Q_i`` (hence the
+functional map ``C_i``) of the previous result, and, from a :class:`WarmStart` that
+:func:`spfc_core.pipeline.match` keeps (``keep_warm_start=True``), the normalised shapes
+with their eigenpairs and the descriptors, so nothing is decomposed again. What is reset
+when the part's mesh changed: its eigenpairs, descriptors, ``Q_i`` (identity) and region
+(proposal). A changed ``solver.k`` or descriptor config recomputes what depends on it.
+
+The other parts' :class:`~spfc_core.pipeline.PartResult` objects are kept as they are (the
+same objects); the progress snapshots carry the whole problem's ``η`` and maps (the fixed
+parts' rows unchanged), so a timeline can show them next to the earlier run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from threadpoolctl import threadpool_limits
+
+from .config import DescriptorConfig, MatchConfig
+from .errors import InputError
+from .mesh import Shape
+from .pins import Pin, PinSet, check_pins
+from .progress import CancelLike, Reporter, Snapshot
+
+log = logging.getLogger(__name__)
+
+#: A part whose current region keeps less than this share of its area off the fixed parts'
+#: regions is reset (region proposal, Q from the identity) rather than warm-started.
+WARM_MIN_AREA = 0.5
+
+
+@dataclass
+class WarmStart:
+    """The solver's precomputations a re-match reuses (normalised units).
+
+    Attributes
+    ----------
+    full : Shape
+        The normalised full shape, with its cached eigenpairs.
+    parts : list of Shape
+        The normalised parts, with their cached eigenpairs.
+    scale : float
+        The length factor of the normalisation.
+    descriptors : ((n, d) ndarray, list of (n_i, d) ndarray)
+        The descriptors G of the full shape and F_i of the parts (without pin landmarks).
+    descriptor_config : DescriptorConfig
+        The config they were computed with.
+    """
+
+    full: Shape
+    parts: list[Shape]
+    scale: float
+    descriptors: tuple[NDArray, list[NDArray]]
+    descriptor_config: DescriptorConfig
+
+    @classmethod
+    def from_state(cls, state, descriptor_config: DescriptorConfig) -> WarmStart | None:
+        """From a :class:`~spfc_core.solver.SolverState` (None without descriptors)."""
+        if state.descriptors is None:
+            return None
+        g, f = state.descriptors
+        return cls(
+            state.full, list(state.parts), float(state.scale), (g, list(f)), descriptor_config
+        )
+
+    def fits_full(self, full: Shape) -> bool:
+        """True when ``full`` is the shape this was computed for."""
+        return _same_scaled(self.full, full, self.scale)
+
+    def fits_part(self, i: int, part: Shape) -> bool:
+        """True when ``part`` is the ``i``-th part this was computed for."""
+        return i < len(self.parts) and _same_scaled(self.parts[i], part, self.scale)
+
+
+def _same_scaled(normalised: Shape, shape: Shape, scale: float) -> bool:
+    return (
+        normalised.n_vertices == shape.n_vertices
+        and np.array_equal(normalised.faces, shape.faces)
+        and np.array_equal(normalised.vertices, shape.vertices * scale)
+    )
+
+
+def available_region(result, index: int) -> NDArray[np.bool_]:
+    """Full vertices no fixed part claims: not in ``{η_j > ½}`` for any ``j ≠ index``.
+
+    Parameters
+    ----------
+    result : MatchResult
+    index : int
+        The changed part (0-based).
+
+    Returns
+    -------
+    (n_full,) bool ndarray
+    """
+    taken = np.zeros(result.eta_null.shape[0], dtype=bool)
+    for j, pr in enumerate(result.parts):
+        if j != index:
+            taken |= np.asarray(pr.eta) > 0.5
+    return ~taken
+
+
+def _check_inputs(full: Shape, parts: Sequence[Shape], result, index: int, config) -> None:
+    from .resolution import working_sizes
+
+    if not 0 <= index < len(parts):
+        raise InputError(
+            "part", f"no part {index}: there are {len(parts)} parts (0 to {len(parts) - 1})"
+        )
+    if len(result.parts) != len(parts) or result.eta_null.shape[0] != full.n_vertices:
+        raise InputError(
+            "result",
+            f"the result has {len(result.parts)} parts on a full shape of "
+            f"{result.eta_null.shape[0]} vertices, the problem {len(parts)} parts on "
+            f"{full.n_vertices}: re-match a part of the problem the result belongs to",
+        )
+    for j, (pr, part) in enumerate(zip(result.parts, parts, strict=True)):
+        if j != index and len(pr.p2p) != part.n_vertices:
+            raise InputError(
+                part.source,
+                f"part {part.name!r} has {part.n_vertices} vertices, its result "
+                f"{len(pr.p2p)}: only the re-matched part may change; run Match for all",
+            )
+    if any(s is not None for s in working_sizes(full, list(parts), config.working_vertices)):
+        raise InputError(
+            full.source,
+            "this problem is matched on decimated working meshes (working_vertices = "
+            f"{config.working_vertices}); re-matching one part works at input resolution "
+            "only: run Match for all parts, or set working_vertices = 0",
+        )
+
+
+def _one_part_state(full, parts, result, index, cfg, warm, pins, allowed):
+    """The normalised one-part SolverState of part ``index`` and whether it is reset."""
+    from .dataterm import estimate_rank
+    from .mesh import normalize_together
+    from .solver import SolverState, compute_descriptors
+
+    part = parts[index]
+    if warm is not None and warm.fits_full(full):
+        full_n, scale = warm.full, warm.scale
+    else:
+        full_n, _, scale = normalize_together(full, [])
+    full_warm = warm is not None and warm.fits_full(full)
+    part_warm = full_warm and warm.fits_part(index, part)
+    # a replaced mesh: its region and Q are reset (with a warm start, any change of the mesh)
+    reset = len(result.parts[index].p2p) != part.n_vertices or (full_warm and not part_warm)
+    part_n = warm.parts[index] if part_warm else part.scaled(scale)
+    if cfg.gamma1 > 0 and cfg.hamiltonian.mode == "reduced":
+        full_n.eigenpairs(max(cfg.k, cfg.hamiltonian.basis_size))
+    evals_full, evecs_full = full_n.eigenpairs(cfg.k)
+    evals_p, evecs_p = part_n.eigenpairs(cfg.k)
+    state = SolverState(
+        full_n,
+        [part_n],
+        scale,
+        evals_full,
+        evecs_full,
+        [evals_p],
+        [evecs_p],
+        [estimate_rank(evals_p, evals_full)],
+    )
+    same_descriptors = warm is not None and warm.descriptor_config == cfg.descriptors
+    if part_warm and same_descriptors:
+        g, f = warm.descriptors
+        state.descriptors = (g, [f[index]])
+    else:
+        g, f = compute_descriptors(
+            full_n, [part_n], cfg.descriptors, evals_full, evecs_full, [(evals_p, evecs_p)]
+        )
+        state.descriptors = (g, f)
+    if pins:
+        state.pins = PinSet([pins.rows[index]], [pins.targets[index]])
+    q = np.asarray(result.parts[index].Q)
+    shape = (cfg.k, state.r[0])
+    if not reset:  # a region mostly on the fixed parts' is no start either
+        region = (np.asarray(result.parts[index].eta) > 0.5) & allowed
+        reset = float(full_n.mass[region].sum()) < WARM_MIN_AREA * part_n.area
+    reset = reset or q.shape != shape
+    state.Q = [np.eye(*shape) if reset else q.copy()]
+    return state, reset
+
+
+def _expander(result, index: int, allowed: NDArray, callback) -> Callable[[Snapshot], None]:
+    """A callback that turns the one-part state's snapshots into the whole problem's."""
+    etas = result.etas.astype(np.float32)
+    maps = [np.asarray(p.p2p) for p in result.parts]
+    name = result.parts[index].name
+
+    def expand(snap: Snapshot) -> None:
+        eta = p2p = None
+        if snap.eta is not None:
+            eta = etas.copy()
+            eta[index + 1] = snap.eta[1]
+            eta[0] = np.where(allowed, snap.eta[0], etas[0])
+        if snap.p2p is not None:
+            p2p = [m.copy() for m in maps]
+            p2p[index] = snap.p2p[0]
+        inner = index + 1 if snap.stage == "zoomout" else snap.inner
+        energies = {
+            (f"q{index + 1}" if k == "q1" else k): v for k, v in (snap.energies or {}).items()
+        }
+        message = snap.message.replace("part 1/1", f"part {index + 1}/{len(maps)}")
+        callback(
+            dataclasses.replace(
+                snap,
+                eta=eta,
+                p2p=p2p,
+                inner=inner,
+                energies=energies,
+                message=f"re-match {name}: {message}",
+            )
+        )
+
+    return expand
+
+
+def rematch_part(
+    full: Shape,
+    parts: Sequence[Shape],
+    result,
+    index: int,
+    config: MatchConfig | None = None,
+    pins: Sequence[Pin] | None = None,
+    callback: Callable[[Snapshot], None] | None = None,
+    cancel: CancelLike = None,
+    warm: WarmStart | None = None,
+):
+    """Re-solve part ``index`` alone, warm-started from ``result``; the other parts fixed.
+
+    Parameters
+    ----------
+    full : Shape
+    parts : sequence of Shape
+        The problem; only ``parts[index]`` may differ from the one ``result`` was computed
+        for (a replaced mesh: its warm start is reset).
+    result : MatchResult
+        The current result of the whole problem.
+    index : int
+        The part to re-match (0-based).
+    config : MatchConfig, optional
+        ``result.config`` by default.
+    pins : sequence of Pin, optional
+        Every current pin (file vertex order; checked against the whole problem); those of
+        part ``index`` are honoured, the others' pins stay as their results used them.
+    callback : callable, optional
+        Receives :class:`Snapshot` objects of the whole problem (``η`` (m + 1, n_full) and
+        every part's map, the fixed parts' unchanged); the last has stage ``"done"``.
+    cancel : threading.Event or callable, optional
+        Raises :class:`~spfc_core.errors.Cancelled` when set.
+    warm : WarmStart, optional
+        The previous run's precomputations (``result.warm_start`` by default); without one the
+        eigenpairs and descriptors are computed again.
+
+    Returns
+    -------
+    MatchResult
+        The other parts' ``PartResult`` objects unchanged, part ``index`` re-solved; ``η_0``
+        changes only on the allowed vertices; ``timings`` and ``energies`` of the re-match.
+
+    Raises
+    ------
+    InputError
+        A part index out of range, a result of another problem, a problem matched on
+        decimated working meshes.
+    """
+    from .confidence import part_confidences
+    from .hamiltonian import PartRegularizerSet
+    from .pipeline import MatchResult, PartResult, check_problem
+    from .proposals import propose_regions
+    from .refine import refine
+    from .segmentation import SegmentationTerms
+    from .solver import (
+        _masks_to_Z,
+        _pinned_masks,
+        _q_step,
+        _z_step,
+        eta_of,
+        final_maps,
+        pinned_proposal_Z,
+        relocalised_Z,
+    )
+
+    config = config or result.config
+    config.check()
+    parts = list(parts)
+    check_problem(full, parts, config)
+    _check_inputs(full, parts, result, index, config)
+    pins = check_pins(pins, full, parts)
+    pin_set = PinSet.from_pins(pins, full, parts) if pins else None
+    warm = warm if warm is not None else getattr(result, "warm_start", None)
+    cfg = config.solver
+    allowed = available_region(result, index)
+    if pin_set:
+        allowed[pin_set.targets[index]] = True
+    reporter = Reporter(_expander(result, index, allowed, callback) if callback else None, cancel)
+    t0 = time.perf_counter()
+    with threadpool_limits(limits=config.blas_threads, user_api="blas"):
+        reporter.emit("setup", message="warm start")
+        state, reset = _one_part_state(full, parts, result, index, cfg, warm, pin_set, allowed)
+        state.allowed = [allowed]
+        part_n, full_n = state.parts[0], state.full
+        g, f = state.descriptors
+        g_data, f_data = (
+            (g, f) if not state.pins else state.pins.landmark_descriptors(full_n, [part_n], g, f)
+        )
+        from .dataterm import part_coefficients
+
+        A = [part_coefficients(state.evecs_parts[0], part_n.mass, f_data[0])]
+        regularizers = (
+            PartRegularizerSet(full_n, [part_n], cfg.hamiltonian) if cfg.gamma1 > 0 else None
+        )
+        seg_cfg = cfg.segmentation
+        if not cfg.joint:
+            seg_cfg = dataclasses.replace(seg_cfg, partition_weight=0.0)
+        segmentation = SegmentationTerms(full_n, np.array([part_n.area]), seg_cfg)
+        areas = np.array([part_n.area])
+        if reset:
+            _, scores = propose_regions(
+                full_n,
+                [part_n],
+                g,
+                [f[0]],
+                state.evals_full,
+                state.evecs_full,
+                knn=cfg.proposal_knn,
+                heat_t=cfg.proposal_heat_t,
+                joint=cfg.joint,
+            )
+        else:
+            scores = np.asarray(result.parts[index].eta, dtype=np.float64)[None]
+        state.proposal_scores = np.asarray(scores, dtype=np.float64)
+        reach = state.pins.reach_masks(full_n, [part_n]) if state.pins else [None]
+        state.Z = _masks_to_Z(_pinned_masks(state, scores, reach, areas, cfg.joint), cfg.init_z)
+        if state.pins:
+            state.Z = pinned_proposal_Z(state, cfg)
+        state.etas = eta_of(state.Z)
+        state.Z_init = state.Z.copy()
+        t1 = time.perf_counter()
+        state.timings["setup"] = t1 - t0
+        warm_cfg = dataclasses.replace(
+            cfg,
+            data=dataclasses.replace(
+                cfg.data,
+                max_outer=cfg.q_maxiter_warm,
+                min_outer=min(cfg.data.min_outer, cfg.q_maxiter_warm),
+            ),
+        )
+        first_cfg = cfg if reset or cfg.q_maxiter_warm <= 0 else warm_cfg
+        q_energy = _q_step(state, A, g_data, first_cfg, reporter, outer=0)
+        reporter.emit(
+            "solver",
+            outer=0,
+            eta=state.etas.astype(np.float32),
+            energies={"q": q_energy},
+            message="initialised",
+        )
+        step_cfg = warm_cfg if cfg.q_maxiter_warm > 0 else cfg
+        for outer in range(1, cfg.max_outer + 1):
+            if cfg.relocalise:
+                state.Z = relocalised_Z(state, cfg, cancel=reporter.cancelled)
+                state.etas = eta_of(state.Z)
+            terms = _z_step(state, A, g_data, cfg, regularizers, segmentation, reporter, outer)
+            last = outer == cfg.max_outer and not cfg.final_q_step
+            terms["q"] = (
+                float("nan") if last else _q_step(state, A, g_data, step_cfg, reporter, outer)
+            )
+            state.energy_history.append(terms)
+            reporter.emit(
+                "solver",
+                outer=outer,
+                eta=state.etas.astype(np.float32),
+                energies=dict(terms),
+                message=f"outer iteration {outer}/{cfg.max_outer}",
+            )
+        state.p2p, state.C = final_maps(state)
+        t2 = time.perf_counter()
+        p2p = refine(state, config.refine, reporter)[0]
+        t3 = time.perf_counter()
+        confidence, signals = part_confidences(state, [p2p])[0]
+    t4 = time.perf_counter()
+    part = parts[index]
+    new_parts = list(result.parts)
+    new_parts[index] = PartResult(
+        name=part.name,
+        p2p=p2p,
+        p2p_solver=state.p2p[0],
+        eta=state.etas[1].astype(np.float32),
+        C=state.C[0],
+        Q=state.Q[0],
+        r=int(state.r[0]),
+        confidence=confidence,
+        confidence_signals=signals,
+    )
+    eta_null = np.where(allowed, state.etas[0], result.eta_null).astype(np.float32)
+    etas = np.vstack([eta_null[None]] + [p.eta[None] for p in new_parts])
+    used_pins = [p for p in result.pins if p.part != index] + [p for p in pins if p.part == index]
+    out = MatchResult(
+        parts=new_parts,
+        eta_null=eta_null,
+        labels=np.argmax(etas, axis=0).astype(np.int64),
+        energies=state.energy_history,
+        timings={
+            "setup": t1 - t0,
+            "solver": t2 - t0,
+            "refine": t3 - t2,
+            "confidence": t4 - t3,
+            "total": t4 - t0,
+        },
+        config=config,
+        scale=state.scale,
+        pins=used_pins,
+    )
+    if warm is not None:
+        out.warm_start = _updated_warm(warm, state, index, parts, cfg.descriptors)
+    reporter.emit(
+        "done",
+        outer=len(state.energy_history),
+        eta=etas.copy(),
+        p2p=[p.p2p.copy() for p in new_parts],
+        message="finished",
+    )
+    log.debug("re-matched part %d (%s) in %.2f s", index + 1, "reset" if reset else "warm", t4 - t0)
+    return out
+
+
+def _updated_warm(warm: WarmStart, state, index: int, parts, descriptor_config) -> WarmStart:
+    """``warm`` with part ``index``'s normalised shape and descriptors from ``state``."""
+    if warm.descriptor_config != descriptor_config or warm.full is not state.full:
+        return warm  # only the part changed here: a whole stale cache is not patched
+    new_parts = list(warm.parts)
+    g, f = warm.descriptors
+    f = list(f)
+    if len(new_parts) == len(parts):
+        new_parts[index] = state.parts[0]
+        f[index] = state.descriptors[1][0]
+    return WarmStart(warm.full, new_parts, warm.scale, (g, f), warm.descriptor_config)
+
+
+__all__ = ["WarmStart", "available_region", "rematch_part"]
