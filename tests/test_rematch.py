@@ -133,7 +133,7 @@ def test_rematch_refuses_bad_input(problem):
         rematch_part(full, parts, result, 2, fast_test_config())
     with pytest.raises(InputError, match="re-match a part of the problem"):
         rematch_part(full, parts[:1], result, 0, fast_test_config())
-    other, _ = full.submesh(full.vertices[:, 2] > 0.9, name="top")
+    other, _ = full.submesh(full.vertices[:, 2] > 1.2, name="top")
     with pytest.raises(InputError, match="only the re-matched part may change"):
         rematch_part(full, [parts[0], other], result, 0, fast_test_config())
     cfg = fast_test_config()
