@@ -125,7 +125,9 @@ def available_region(result, index: int) -> NDArray[np.bool_]:
     return ~taken
 
 
-def _check_inputs(full: Shape, parts: Sequence[Shape], result, index: int, config) -> None:
+def check_rematch(full: Shape, parts: Sequence[Shape], result, index: int, config) -> None:
+    """Raise :class:`InputError` unless part ``index`` of ``result`` can be re-matched on
+    this problem with ``config`` (before any work; :func:`rematch_part` calls it)."""
     from .resolution import working_sizes
 
     if not 0 <= index < len(parts):
@@ -310,7 +312,7 @@ def rematch_part(
     config.check()
     parts = list(parts)
     check_problem(full, parts, config)
-    _check_inputs(full, parts, result, index, config)
+    check_rematch(full, parts, result, index, config)
     pins = check_pins(pins, full, parts)
     pin_set = PinSet.from_pins(pins, full, parts) if pins else None
     warm = warm if warm is not None else getattr(result, "warm_start", None)
@@ -462,4 +464,4 @@ def _updated_warm(warm: WarmStart, state, index: int, parts, descriptor_config) 
     return WarmStart(warm.full, new_parts, warm.scale, (g, f), warm.descriptor_config)
 
 
-__all__ = ["WarmStart", "available_region", "rematch_part"]
+__all__ = ["WarmStart", "available_region", "check_rematch", "rematch_part"]

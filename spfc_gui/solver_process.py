@@ -203,7 +203,13 @@ def run_match(
     set, even after the match.
     """
     result = _pipeline.match(
-        full, list(parts), config, callback=callback, cancel=cancel, pins=pins or None
+        full,
+        list(parts),
+        config,
+        callback=callback,
+        cancel=cancel,
+        pins=pins or None,
+        keep_warm_start=True,  # a later "Match again" of one part reuses the spectra
     )
     output = RunOutput(result=result)
     if any(g is not None for g in gts):
@@ -278,12 +284,14 @@ def make_job(
     gts: Sequence[GroundTruth | None],
     child_setup: Callable[[], Any] | None = None,
     pins: Sequence[Any] = (),
+    rematch: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """What the child needs: shapes as plain arrays, the config, the ground truths, the pins
     (plain (part, part_vertex, full_vertex) triples, file vertex order).
 
     ``child_setup`` (a picklable callable, e.g. ``functools.partial(exec, code)``; for tests
-    and diagnostics) is called in the child before the match.
+    and diagnostics) is called in the child before the match. ``rematch``
+    (:func:`spfc_gui.rematch_run.rematch_entry`) re-matches one part instead.
     """
     return {
         "full": shape_to_dict(full),
@@ -293,6 +301,7 @@ def make_job(
         "child_setup": child_setup,
         "snapshot_interval_s": SNAPSHOT_INTERVAL_S,
         "pins": [(int(a), int(b), int(c)) for a, b, c in pins],
+        "rematch": rematch,
     }
 
 
@@ -452,9 +461,13 @@ def child_main() -> None:
             lambda s: channel.send(("snapshot", s)), job["snapshot_interval_s"]
         )
         try:
-            output = run_match(
-                full, parts, job["config"], job["gts"], throttle, cancel, job.get("pins")
-            )
+            args = (full, parts, job["config"], job["gts"], throttle, cancel, job.get("pins"))
+            if job.get("rematch") is not None:
+                from .rematch_run import run_rematch
+
+                output = run_rematch(*args, job["rematch"])
+            else:
+                output = run_match(*args)
         finally:
             throttle.flush()
             channel.send(("stats", _stats(t0, throttle)))

@@ -34,7 +34,7 @@ from spfc_core.config import MatchConfig
 
 from .. import files, palette
 from ..components import AppModel, History, Pick, ProblemModel, load_shapes
-from . import session_actions
+from . import rematch_actions, session_actions
 from .display import Display
 from .display_bar import DisplayBar
 from .gcfreeze import freeze_long_lived_objects, is_frozen
@@ -127,6 +127,7 @@ class MainWindow(QMainWindow):
         self.resizeDocks([self.run_dock], [DOCK_WIDTH], Qt.Orientation.Horizontal)
         self._build_display_bar()
         build_menus(self)
+        rematch_actions.install(self)
         self.counts_label = QLabel(self)
         self.statusBar().addPermanentWidget(self.counts_label, stretch=1)
         self._live_timer = QTimer(self)
@@ -484,6 +485,11 @@ class MainWindow(QMainWindow):
         self._live_timer.start()
         self.run_started.emit()
         return True
+
+    def start_rematch(self, index: int) -> bool:
+        """Match part ``index`` again, the other parts fixed
+        (:func:`~spfc_gui._qt.rematch_actions.start_rematch`)."""
+        return rematch_actions.start_rematch(self, index)
 
     def cancel_match(self) -> None:
         """Ask a running match to stop (it stops at its next check, within about 0.2 s)."""

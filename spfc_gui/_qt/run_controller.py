@@ -76,15 +76,21 @@ class RunController(QObject):
         config: MatchConfig,
         gts: Sequence[GroundTruth | None],
         pins: Sequence = (),
+        rematch: dict | None = None,
     ) -> None:
         """Start a run in a worker thread (the previous run's end is shown first); ``pins``
-        go to ``match(pins=...)``."""
+        go to ``match(pins=...)``. ``rematch`` (:func:`spfc_gui.rematch_run.rematch_entry`)
+        re-matches one part: its frames are appended to the earlier run's."""
         if self.thread is None and self.steps.busy:
             self.steps.run_all()
         if self.busy or self.run.is_running:
             raise RuntimeError("a run is still on")
-        self.run.start(config)
-        self.worker = MatchWorker(full, parts, config, gts, pins=pins)
+        if rematch is None:
+            self.run.start(config)
+        else:
+            name = rematch["result"].parts[rematch["index"]].name
+            self.run.start(config, append_as=f"re-match {name}")
+        self.worker = MatchWorker(full, parts, config, gts, pins=pins, rematch=rematch)
         q = Qt.ConnectionType.QueuedConnection
         self.worker.snapshot.connect(self._on_snapshot, q)
         self.worker.finished.connect(self._on_finished, q)

@@ -80,6 +80,8 @@ class MatchWorker(QObject):
         Run in the worker thread instead of a child process (debugging, tests).
     child_setup : callable, optional
         Picklable, called in the child before the match (tests, diagnostics).
+    rematch : dict, optional
+        Re-match one part instead (:func:`spfc_gui.rematch_run.rematch_entry`).
 
     Signals
     -------
@@ -120,9 +122,11 @@ class MatchWorker(QObject):
         in_process: bool = False,
         child_setup: Callable[[], Any] | None = None,
         pins: Sequence[Any] = (),
+        rematch: dict[str, Any] | None = None,
     ) -> None:
         super().__init__()
         self._pins = list(pins)
+        self._rematch = rematch
         self._full, self._parts, self._config = full, list(parts), config
         self._gts = list(gts)
         self._in_process = bool(in_process)
@@ -172,15 +176,14 @@ class MatchWorker(QObject):
 
     def _run_in_process(self) -> None:
         try:
-            output = run_match(
-                self._full,
-                self._parts,
-                self._config,
-                self._gts,
-                self.snapshot.emit,
-                self._cancel,
-                self._pins,
-            )
+            args = (self._full, self._parts, self._config, self._gts, self.snapshot.emit,
+                    self._cancel, self._pins)  # fmt: skip
+            if self._rematch is not None:
+                from ..rematch_run import run_rematch
+
+                output = run_rematch(*args, self._rematch)
+            else:
+                output = run_match(*args)
         except Cancelled:
             self.cancelled.emit()
         except Exception as exc:  # noqa: BLE001 (any solver bug must reach the user as a dialog)
@@ -194,7 +197,13 @@ class MatchWorker(QObject):
     def _run_child(self) -> None:
         proc = SolverProcess(
             make_job(
-                self._full, self._parts, self._config, self._gts, self._child_setup, self._pins
+                self._full,
+                self._parts,
+                self._config,
+                self._gts,
+                self._child_setup,
+                self._pins,
+                rematch=self._rematch,
             )
         )
         try:

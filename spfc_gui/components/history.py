@@ -12,7 +12,7 @@ Memory: an η frame takes ``2 (m + 1) n_full`` bytes: 3 parts × 10k vertices ×
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -36,6 +36,9 @@ class Frame:
         Point maps part → full (map frames).
     eta_ref : int
         For map frames, index (in :attr:`History.frames`) of the latest η frame, else −1.
+    run : int
+        Which run of the history recorded it (0 = the match, 1, 2... = later re-matches of
+        one part, appended by :meth:`History.begin_run`).
     """
 
     stage: str
@@ -43,6 +46,7 @@ class Frame:
     eta: NDArray[np.float16] | None = None
     p2p: tuple[NDArray[np.int32], ...] | None = None
     eta_ref: int = -1
+    run: int = 0
 
     @property
     def is_map(self) -> bool:
@@ -71,6 +75,19 @@ class History:
         self.max_frames = int(max_frames)
         self.frames: list[Frame] = []
         self.n_dropped = 0
+        self.run = 0
+
+    def begin_run(self) -> int:
+        """Frames added from now on belong to a new run (a re-match appended to the earlier
+        runs, which stay to scrub back to); returns its number."""
+        self.run += 1
+        return self.run
+
+    def drop_run(self, run: int) -> None:
+        """Forget the frames of ``run`` (a cancelled or failed re-match); they are the last
+        ones, so the earlier frames and their η references are unchanged."""
+        while self.frames and self.frames[-1].run == run:
+            self.frames.pop()
 
     def __len__(self) -> int:
         return len(self.frames)
@@ -93,7 +110,7 @@ class History:
     def add_eta(self, stage: str, label: str, eta: NDArray) -> Frame:
         """Record indicators ``(m + 1, n_full)`` (copied to float16)."""
         self._make_room()
-        frame = Frame(stage, label, eta=np.asarray(eta, dtype=np.float16).copy())
+        frame = Frame(stage, label, eta=np.asarray(eta, dtype=np.float16).copy(), run=self.run)
         self.frames.append(frame)
         return frame
 
@@ -101,7 +118,7 @@ class History:
         """Record point maps (copied to int32); refers to the latest η frame."""
         self._make_room()  # first: it renumbers the frames
         maps = tuple(np.asarray(p, dtype=np.int32).copy() for p in p2p)
-        frame = Frame(stage, label, p2p=maps, eta_ref=self.last_eta_index())
+        frame = Frame(stage, label, p2p=maps, eta_ref=self.last_eta_index(), run=self.run)
         self.frames.append(frame)
         return frame
 
@@ -126,7 +143,7 @@ class History:
         for old in keep:
             f = self.frames[old]
             if f.eta_ref >= 0:
-                f = Frame(f.stage, f.label, f.eta, f.p2p, new_index[f.eta_ref])
+                f = replace(f, eta_ref=new_index[f.eta_ref])
             frames.append(f)
         self.n_dropped += n - len(frames)
         self.frames = frames

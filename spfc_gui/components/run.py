@@ -102,6 +102,8 @@ class RunModel:
         self._outcome = ""
         self._position = 0
         self._n_shown = 0  # frames already handed out by take_live_frame
+        self._label_prefix = ""  # of the frames of an appended re-match
+        self._appended_run: int | None = None
 
     # ---- phase ---------------------------------------------------------------------------
 
@@ -120,14 +122,22 @@ class RunModel:
         """Outcome of the current or last run (``""`` before the worker reported one)."""
         return self._outcome
 
-    def start(self, config: MatchConfig | None) -> None:
-        """A new run begins: a fresh history, no outcome."""
+    def start(self, config: MatchConfig | None, append_as: str | None = None) -> None:
+        """A new run begins: a fresh history, no outcome. With ``append_as`` (a re-match of
+        one part, e.g. ``"re-match arm"``) the earlier frames stay and the new ones follow
+        them, labelled ``"<append_as> · ..."``; they are dropped again if the run does not
+        finish."""
         if self.is_running:
             raise RuntimeError(f"a run is already {self._phase}")
         self.config = config
         self._outcome = ""
         self._phase = "running"
-        self._replace_history(History())
+        if append_as is None:
+            self._label_prefix, self._appended_run = "", None
+            self._replace_history(History())
+        else:
+            self._label_prefix = f"{append_as} · "
+            self._appended_run = self.history.begin_run()
         self.started.emit()
 
     def cancel(self) -> bool:
@@ -146,6 +156,9 @@ class RunModel:
             return
         self._outcome = outcome
         self._phase = "ending"
+        if outcome != "finished" and self._appended_run is not None:
+            self.history.drop_run(self._appended_run)  # the earlier run is what stays shown
+            self._n_shown = min(self._n_shown, len(self.history) + self.history.n_dropped)
         self.concluded.emit(outcome, detail)
 
     def end(self) -> str:
@@ -167,7 +180,7 @@ class RunModel:
         """
         if self._phase not in ("running", "cancelling"):
             return None
-        label = snapshot_label(snap)
+        label = self._label_prefix + snapshot_label(snap)
         frame = None
         if snap.eta is not None:
             frame = self.history.add_eta(snap.stage, label, snap.eta)
