@@ -203,6 +203,7 @@ class MainWindow(QMainWindow):
         self._observe(m.picks.picked, self._on_picked)
         self._observe(m.pins.changed, self._show_pins)
         self._observe(m.pins.pending, self._on_pin_pending)
+        self._observe(m.pins.selected, self._on_pin_selected)
         self._observe(run.history_reset, self._on_history_reset)
         self._observe(run.progress, self._on_progress)
         self._observe(run.concluded, self._on_concluded)
@@ -660,22 +661,27 @@ class MainWindow(QMainWindow):
     pin_mode = property(lambda self: self.action_pin_mode.isChecked())
 
     def place_pin(self, view: ShapeView, vertex: int) -> None:
-        """Pin mode: a part vertex starts a pin, the full vertex picked next finishes it."""
+        """Pin mode: a part vertex starts a pin, the full vertex picked next finishes it; a
+        pick on a pin's marker selects it, the next pick moves it
+        (:meth:`~spfc_gui.components.PinsModel.pick`)."""
         from spfc_core.pins import PinError
 
-        pins = self.app_model.pins
+        if view is not self.full_view and view not in self.parts_grid.views:
+            return
+        part = None if view is self.full_view else self.parts_grid.views.index(view)
         try:
-            if view is self.full_view:
-                pin = pins.complete(vertex)
-                self.statusBar().showMessage(
-                    f"pin {len(pins.pins)}: {self.model.part_names[pin.part]} vertex "
-                    f"{pin.part_vertex} ↔ full vertex {pin.full_vertex}",
-                    STATUS_MS,
-                )
-            elif view in self.parts_grid.views:
-                pins.begin(self.parts_grid.views.index(view), vertex)
+            text = self.app_model.pins.pick(part, vertex)
         except PinError as exc:
-            self.statusBar().showMessage(exc.problem, STATUS_MS)
+            text = exc.problem
+        self.statusBar().showMessage(text, STATUS_MS)
+
+    def _on_pin_selected(self, index) -> None:
+        """Mark the pin selected to be moved on both shapes (white), or clear the marks."""
+        marker = None if index is None else self.app_model.pins.markers()[index]
+        self.full_view.mark_vertex(None if marker is None else marker.full_vertex)
+        for i, v in enumerate(self.parts_grid.views):
+            on = marker is not None and marker.part == i
+            v.mark_vertex(marker.part_vertex if on else None)
 
     def _on_pin_pending(self, part, vertex) -> None:
         for i, v in enumerate(self.parts_grid.views):

@@ -74,7 +74,15 @@ def build_menus(w: MainWindow) -> None:
     w.action_pin_mode.setCheckable(True)
     w.action_pin_mode.setShortcut(QKeySequence("P"))
     w.action_pin_mode.toggled.connect(lambda on: None if on else pins.cancel())
-    w.action_delete_pin = action("&Delete last pin", lambda: pins.remove(-1) if pins.pins else None)
+    w.action_pin_mode.setToolTip("A pick on a pin's marker selects it; the next pick moves it")
+    w.action_delete_pin = action(
+        "&Delete pin (the selected one, else the last)",
+        lambda: (
+            pins.remove(-1 if pins.selected_index is None else pins.selected_index)
+            if pins.pins
+            else None
+        ),
+    )
     w.action_undo_pin = action("&Undo", pins.undo, std.Undo)
     w.action_redo_pin = action("&Redo", pins.redo, std.Redo)
     w.action_clear_pins = action("&Clear pins", pins.clear)

@@ -22,6 +22,9 @@ from .problem import ProblemModel
 
 #: Undo steps kept.
 UNDO_DEPTH = 100
+#: A pick selects a pin when it lands this close to the pin's marker, as a fraction of the
+#: shape's bounding-box diagonal (about the marker's size on screen in a fitted view).
+SELECT_RADIUS = 0.02
 
 
 @dataclass(frozen=True)
@@ -53,6 +56,8 @@ class PinsModel:
         The pins changed (added, moved, removed, undone, loaded).
     pending(part, vertex)
         A part vertex waits for its full-shape match; ``(None, None)`` when cancelled or done.
+    selected(index)
+        Pin ``index`` (0-based) was selected to be moved; ``None`` when deselected.
     """
 
     def __init__(self, problem: ProblemModel) -> None:
@@ -61,6 +66,8 @@ class PinsModel:
         self.changed = Event("pins.changed")
         self.pending = Event("pins.pending")
         self.waiting: tuple[int, int] | None = None
+        self.selected_index: int | None = None
+        self.selected = Event("pins.selected")
         self._undo: list[list[Pin]] = []
         self._redo: list[list[Pin]] = []
 
@@ -75,7 +82,8 @@ class PinsModel:
         self.pending.emit(*self.waiting)
 
     def cancel(self) -> None:
-        """Drop the pin being placed."""
+        """Drop the pin being placed, and the selection."""
+        self.select(None)
         if self.waiting is not None:
             self.waiting = None
             self.pending.emit(None, None)
@@ -103,6 +111,80 @@ class PinsModel:
         items = list(self.pins)
         items[index] = pin
         self._apply(items)
+
+    # ---- picking: place, select, move ----------------------------------------------------
+
+    def select(self, index: int | None) -> None:
+        """Select pin ``index`` (0-based) to be moved by the next pick (None deselects)."""
+        if index is not None and not 0 <= index < len(self.pins):
+            raise PinError("pins", f"no pin {index + 1}: there are {len(self.pins)} pins")
+        if index != self.selected_index:
+            self.selected_index = index
+            self.selected.emit(index)
+
+    def pin_at(self, part: int | None, vertex: int) -> int | None:
+        """The pin (0-based) whose marker is nearest to shape ``vertex`` within
+        :data:`SELECT_RADIUS`, on part ``part`` or on the full shape (``None``)."""
+        shape = self.problem.full if part is None else self.problem.parts[part]
+        markers = [m for m in self.markers() if part is None or m.part == part]
+        if shape is None or not markers:
+            return None
+        v = np.asarray(shape.vertices)
+        own = np.array([m.full_vertex if part is None else m.part_vertex for m in markers])
+        dist = np.linalg.norm(v[own] - v[vertex], axis=1)
+        radius = SELECT_RADIUS * float(np.linalg.norm(np.ptp(v, axis=0)))
+        best = int(np.argmin(dist))
+        return markers[best].number - 1 if dist[best] <= radius else None
+
+    def pick(self, part: int | None, vertex: int) -> str:
+        """What a pick in pin mode does, on part ``part`` or the full shape (``None``):
+
+        * a pin is selected: the pick moves it (its own part's side, or the full side);
+          a pick on its marker again deselects it;
+        * a part vertex waits for its match: a full-shape pick finishes the pin;
+        * a pick on a pin's marker selects that pin;
+        * otherwise a part pick starts a new pin.
+
+        Returns the text for the status bar; a refused change raises
+        :class:`~spfc_core.pins.PinError` and changes nothing.
+        """
+        names = self.problem.part_names
+        sel = self.selected_index
+        if sel is not None:
+            pin, marker = self.pins[sel], self.markers()[sel]
+            own = marker.full_vertex if part is None else marker.part_vertex
+            if part is None or part == pin.part:
+                if vertex == own or self.pin_at(part, vertex) == sel:
+                    self.select(None)
+                    return f"pin {sel + 1} deselected"
+                side = "full shape" if part is None else names[part]
+                if part is None:
+                    self.move(sel, full_vertex=vertex)
+                else:
+                    self.move(sel, part_vertex=vertex)
+                return f"pin {sel + 1} moved on {side} to vertex {vertex} (Undo puts it back)"
+            self.select(None)  # a pick on another part: a new pin
+        if part is None:
+            if self.waiting is None and (hit := self.pin_at(None, vertex)) is not None:
+                self.select(hit)
+                return self._selected_text(hit)
+            pin = self.complete(vertex)
+            return (
+                f"pin {len(self.pins)}: {names[pin.part]} vertex {pin.part_vertex} ↔ full "
+                f"vertex {pin.full_vertex}"
+            )
+        if self.waiting is None and (hit := self.pin_at(part, vertex)) is not None:
+            self.select(hit)
+            return self._selected_text(hit)
+        self.begin(part, vertex)
+        return f"{names[part]} vertex {vertex}: now pick its match on the full shape"
+
+    def _selected_text(self, index: int) -> str:
+        name = self.problem.part_names[self.pins[index].part]
+        return (
+            f"pin {index + 1} selected: pick its new vertex on {name} or on the full shape "
+            "(its marker again deselects it)"
+        )
 
     def remove(self, index: int) -> None:
         """Delete pin ``index`` (0-based); the later pins are renumbered."""
@@ -207,8 +289,9 @@ class PinsModel:
         self._set(checked)
 
     def _set(self, items: list[Pin]) -> None:
+        self.select(None)  # the numbers may change
         self.pins.set_items(items)
         self.changed.emit()
 
 
-__all__ = ["PinMarker", "PinsModel", "UNDO_DEPTH"]
+__all__ = ["PinMarker", "PinsModel", "SELECT_RADIUS", "UNDO_DEPTH"]
