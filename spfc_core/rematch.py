@@ -12,9 +12,11 @@ relocalisation, the region assignment and the z-step:
    (*warm*), or its descriptor-vote proposal there (*reset*: its mesh changed, or less than
    :data:`WARM_MIN_AREA` of its area is left of its current region); with
    pins, the pinned proposal (:func:`~spfc_core.solver.pinned_proposal_Z`);
-2. Q-step (MADMM) from the current ``Q_i`` (warm, ``q_maxiter_warm`` iterations) or from the
+2. Q-step (MADMM) from the current ``Q_i`` (warm, ``q_maxiter_warm`` iterations; skipped
+   when the part's pins are those its result used: the data did not change) or from the
    identity (reset, the full budget);
-3. ``solver.max_outer`` times: relocalisation, z-step of the part and the null row, Q-step;
+3. :data:`WARM_OUTER` (warm) or ``solver.max_outer`` (reset) times: relocalisation, z-step of
+   the part and the null row, Q-step;
 4. the configured refinement (:mod:`spfc_core.refine`) of the part, its confidence.
 
 What is warm-started: the region indicator ``z_i`` and the basis change ``Q_i`` (hence the
@@ -49,6 +51,10 @@ from .progress import CancelLike, Reporter, Snapshot
 
 log = logging.getLogger(__name__)
 
+#: Outer iterations of a warm-started re-match (a reset one runs ``solver.max_outer``): the
+#: warm region and Q already are a converged solver state, one more relocalisation, z-step
+#: and Q-step take in the change (pins, config).
+WARM_OUTER = 1
 #: A part whose current region keeps less than this share of its area off the fixed parts'
 #: regions is reset (region proposal, Q from the identity) rather than warm-started.
 WARM_MIN_AREA = 0.5
@@ -373,8 +379,13 @@ def rematch_part(
                 min_outer=min(cfg.data.min_outer, cfg.q_maxiter_warm),
             ),
         )
-        first_cfg = cfg if reset or cfg.q_maxiter_warm <= 0 else warm_cfg
-        q_energy = _q_step(state, A, g_data, first_cfg, reporter, outer=0)
+        same_pins = {p for p in pins if p.part == index} == {
+            p for p in result.pins if p.part == index
+        }
+        q_energy = float("nan")
+        if reset or not same_pins:  # a warm Q with the same data needs no fit before the loop
+            first_cfg = cfg if reset or cfg.q_maxiter_warm <= 0 else warm_cfg
+            q_energy = _q_step(state, A, g_data, first_cfg, reporter, outer=0)
         reporter.emit(
             "solver",
             outer=0,
@@ -383,12 +394,13 @@ def rematch_part(
             message="initialised",
         )
         step_cfg = warm_cfg if cfg.q_maxiter_warm > 0 else cfg
-        for outer in range(1, cfg.max_outer + 1):
+        n_outer = cfg.max_outer if reset else min(cfg.max_outer, WARM_OUTER)
+        for outer in range(1, n_outer + 1):
             if cfg.relocalise:
                 state.Z = relocalised_Z(state, cfg, cancel=reporter.cancelled)
                 state.etas = eta_of(state.Z)
             terms = _z_step(state, A, g_data, cfg, regularizers, segmentation, reporter, outer)
-            last = outer == cfg.max_outer and not cfg.final_q_step
+            last = outer == n_outer and not cfg.final_q_step
             terms["q"] = (
                 float("nan") if last else _q_step(state, A, g_data, step_cfg, reporter, outer)
             )
@@ -398,7 +410,7 @@ def rematch_part(
                 outer=outer,
                 eta=state.etas.astype(np.float32),
                 energies=dict(terms),
-                message=f"outer iteration {outer}/{cfg.max_outer}",
+                message=f"outer iteration {outer}/{n_outer}",
             )
         state.p2p, state.C = final_maps(state)
         t2 = time.perf_counter()

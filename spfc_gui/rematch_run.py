@@ -27,6 +27,52 @@ def rematch_entry(index: int, result: MatchResult, evaluation: Sequence = ()) ->
     return {"index": int(index), "result": result, "evaluation": list(evaluation)}
 
 
+class KnownErrors:
+    """A :class:`~spfc_core.evaluate.GeodesicEvaluator` that reuses the errors of an earlier
+    evaluation: where a part vertex keeps its ground truth and its prediction, the known error
+    is copied; only the others' geodesic distances are computed (the fixed parts' errors, and
+    the re-matched part's unchanged vertices, cost nothing).
+
+    Parameters
+    ----------
+    evaluator : GeodesicEvaluator
+    known : list of ((p,) int64, (p,) int64, (p,) float64) tuples
+        ``(pred, gt, errors)`` of the earlier evaluation, per part.
+    """
+
+    def __init__(self, evaluator, known: list[tuple[np.ndarray, np.ndarray, np.ndarray]]):
+        self._evaluator = evaluator
+        self._known = known
+        self.n_reused = self.n_computed = 0
+
+    def __getattr__(self, name: str):
+        return getattr(self._evaluator, name)
+
+    def errors(self, pred, gt, cancel=None) -> np.ndarray:
+        """:meth:`GeodesicEvaluator.errors <spfc_core.evaluate.GeodesicEvaluator.errors>`."""
+        pred, gt = np.asarray(pred, dtype=np.int64), np.asarray(gt, dtype=np.int64)
+        for old_pred, old_gt, old_err in self._known:
+            if old_pred.shape == pred.shape and np.array_equal(old_gt, gt):
+                out = np.array(old_err, dtype=np.float64)
+                todo = old_pred != pred
+                if todo.any():
+                    out[todo] = self._evaluator.errors(pred[todo], gt[todo], cancel=cancel)
+                self.n_reused += int((~todo).sum())
+                self.n_computed += int(todo.sum())
+                return out
+        self.n_computed += len(pred)
+        return self._evaluator.errors(pred, gt, cancel=cancel)
+
+
+def _known_errors(result: MatchResult, evaluation: Sequence, gts: Sequence) -> list:
+    known = []
+    for pr, ev, gt in zip(result.parts, evaluation, gts, strict=False):
+        if ev is not None and gt is not None:
+            vmap = np.asarray(gt.vertex_map, dtype=np.int64)
+            known.append((np.asarray(pr.p2p, dtype=np.int64), vmap, np.asarray(ev.errors)))
+    return known
+
+
 def run_rematch(
     full: Shape,
     parts: Sequence[Shape],
@@ -60,11 +106,15 @@ def run_rematch(
     )
     output = RunOutput(result=result)
     if any(g is not None for g in gts):
-        from spfc_core.evaluate import THRESHOLDS
+        from spfc_core.evaluate import THRESHOLDS, GeodesicEvaluator
 
         if callback is not None:
             callback(Snapshot(stage="evaluate", message="evaluating the re-matched part…"))
-        output.evaluation, output.report = evaluate_result(full, parts, result, gts, cancel)
+        known = _known_errors(rematch["result"], rematch.get("evaluation") or [], gts)
+        evaluator = KnownErrors(GeodesicEvaluator(full), known)
+        output.evaluation, output.report = evaluate_result(
+            full, parts, result, gts, cancel, evaluator=evaluator
+        )
         output.thresholds = np.asarray(THRESHOLDS, dtype=np.float64)
     else:
         output.evaluation = [None] * len(parts)
@@ -73,4 +123,4 @@ def run_rematch(
     return output
 
 
-__all__ = ["rematch_entry", "run_rematch"]
+__all__ = ["KnownErrors", "rematch_entry", "run_rematch"]

@@ -143,12 +143,14 @@ def evaluate_result(
     result: MatchResult,
     gts: Sequence[GroundTruth | None],
     cancel: CancelLike = None,
+    evaluator=None,
 ) -> tuple[list[PartEvaluation | None], dict]:
     """Evaluate every part that has ground truth.
 
     Per-vertex errors come first (cancellable, they fill the evaluator's distance cache), then
     :func:`spfc_core.evaluate.evaluate_result` reuses the cached rows, so the table and
-    ``report.json`` show the same numbers.
+    ``report.json`` show the same numbers. ``evaluator``: a
+    :class:`~spfc_core.evaluate.GeodesicEvaluator` (or a stand-in with its ``errors``) to use.
 
     Returns
     -------
@@ -159,7 +161,7 @@ def evaluate_result(
     from spfc_core.evaluate import GeodesicEvaluator, gt_region
     from spfc_core.evaluate import evaluate_result as report_evaluation
 
-    evaluator = GeodesicEvaluator(full)
+    evaluator = evaluator if evaluator is not None else GeodesicEvaluator(full)
     cancel_fn = as_cancel_fn(cancel) if cancel is not None else None
     maps = [
         g.vertex_map if g is not None else np.full(p.n_vertices, -1, np.int64)
