@@ -9,7 +9,8 @@ First the whole demo is matched once as the app does (a solver child process, th
 config or ``--fast`` = ``fast_test_config``; its :class:`~spfc_gui.solver_process.RunOutput`,
 warm start included, is pickled to ``--cache`` and read from there next time). Then every
 ``--part`` (1-based) is re-matched from that result through the same solver child path as
-the app's "Match again": the seconds from the start of the child (the click) to the
+the app's "Match again" (a spare child spawned after the last run and ready, as the app
+keeps one; ``--no-spare``: the child starts at the click): the seconds from the click to the
 re-matched part's final result (the ``done`` snapshot), to the end of the evaluation against
 the ground truth (``finished``), the child's own wall time of the re-match and its CPU
 seconds, with the load average. ``--in-process`` also times
@@ -50,19 +51,24 @@ def _load_or_match(cache: Path | None, fast: bool):
     return problem, config, output
 
 
-def _pump(proc) -> dict:
-    """Messages of a child until its final one: the times of ``done`` and ``finished``."""
+def _pump(proc, t_click: float | None = None) -> dict:
+    """Messages of a child until its final one: the times of ``done`` and ``finished`` after
+    ``t_click`` (the child's start by default)."""
     out: dict = {}
+    t_click = proc.t_start if t_click is None else t_click
     try:
         while True:
             msg = proc.get(600)
             if msg is None:
                 raise SystemExit("error: the solver child did not answer for 600 s")
-            now = time.perf_counter() - proc.t_start
+            now = time.perf_counter() - t_click
             if msg[0] == "snapshot" and msg[1].stage == "done":
                 out["done_s"] = now
+            elif msg[0] == "started":
+                out["startup_cpu_s"] = msg[1]["cpu_s"]
             elif msg[0] == "stats":
                 out["child_wall_s"] = msg[1]["wall_s"]
+                out["child_cpu_s"] = msg[1]["cpu_s"]
             elif msg[0] == "finished":
                 out.update(finished_s=now, output=msg[1])
                 return out
@@ -79,6 +85,7 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--fast", action="store_true", help="fast_test_config")
     ap.add_argument("--in-process", action="store_true")
+    ap.add_argument("--no-spare", action="store_true", help="start the child at the click")
     args = ap.parse_args()
 
     from spfc_core.rematch import rematch_part
@@ -100,9 +107,17 @@ def main() -> None:
             before = resource.getrusage(resource.RUSAGE_CHILDREN)
             entry = rematch_entry(i, result, output.evaluation)
             job = make_job(problem.full, problem.parts, config, problem.gts, rematch=entry)
-            proc = SolverProcess(job)
-            proc.start()
-            times = _pump(proc)
+            proc = SolverProcess()
+            t_click, startup_cpu = None, 0.0
+            if not args.no_spare:  # as the app: a spare child spawned after the last run
+                proc.spawn()
+                started = proc.get(600)
+                if started is None or started[0] != "started":
+                    raise SystemExit("error: the spare solver child did not start")
+                startup_cpu = started[1]["cpu_s"]
+                t_click = time.perf_counter()
+            proc.start(job)
+            times = _pump(proc, t_click)
             after = resource.getrusage(resource.RUSAGE_CHILDREN)
             cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
             new = times["output"].result
@@ -110,7 +125,9 @@ def main() -> None:
             print(
                 f"part {part} ({problem.parts[i].name}): click -> final result "
                 f"{times['done_s']:.2f} s, -> evaluated {times['finished_s']:.2f} s; "
-                f"child wall {times['child_wall_s']:.2f} s, child CPU {cpu:.2f} s; "
+                f"child wall {times['child_wall_s']:.2f} s, child CPU {cpu:.2f} s "
+                f"({times['child_cpu_s'] - times.get('startup_cpu_s', startup_cpu):.2f} s "
+                "after its start-up); "
                 f"re-match itself {new.timings['total']:.2f} s; IoU {iou[i]:.3f} "
                 f"(before {output.evaluation[i].iou:.3f}); "
                 f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}"

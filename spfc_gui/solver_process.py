@@ -438,23 +438,29 @@ def child_main() -> None:
     os.dup2(2, 1)  # stray prints (C libraries) go to stderr, not into the message pipe
     faulthandler.enable()  # a segfault prints the Python stack on the forwarded stderr
     stdin = sys.stdin.buffer
-    job = read_message(stdin)
     cancel = threading.Event()
     channel = _Channel(msg_fd, cancel)
-    threading.Thread(target=_watch_stdin, args=(stdin, cancel), daemon=True).start()
     try:
-        # import what the run needs before reporting "started" (the start-up cost)
+        # import what the run needs before reporting "started" (the start-up cost), and
+        # before the job: a spare child spawned ahead of its run is ready when the job comes
         import spfc_core.evaluate  # noqa: F401
         import spfc_core.export  # noqa: F401
         import spfc_core.refine  # noqa: F401
+        import spfc_core.rematch  # noqa: F401
         import spfc_core.solver  # noqa: F401
 
         channel.send(
             (
                 "started",
-                {"pid": os.getpid(), "gui_modules": _gui_modules_loaded()},
+                {"pid": os.getpid(), "gui_modules": _gui_modules_loaded(), "cpu_s": _cpu_s()},
             )
         )
+        try:
+            job = read_message(stdin)
+        except EOFError:  # a spare never given a job: the parent closed it
+            channel.close()
+            _exit_now()
+        threading.Thread(target=_watch_stdin, args=(stdin, cancel), daemon=True).start()
         if job.get("child_setup") is not None:
             job["child_setup"]()
         full = shape_from_dict(job["full"])
@@ -503,9 +509,16 @@ def _exit_now() -> None:
     os._exit(0)
 
 
+def _cpu_s() -> float:
+    """CPU seconds (user + system) of this process so far."""
+    t = os.times()
+    return t.user + t.system
+
+
 def _stats(t0: float, throttle: SnapshotThrottle) -> dict[str, Any]:
     info: dict[str, Any] = {
         "wall_s": time.perf_counter() - t0,
+        "cpu_s": _cpu_s(),
         "snapshots_in": throttle.n_in,
         "snapshots_out": throttle.n_out,
         "gui_modules": _gui_modules_loaded(),
@@ -542,7 +555,7 @@ class SolverProcess:
     child's pipe closed).
     """
 
-    def __init__(self, job: dict[str, Any]) -> None:
+    def __init__(self, job: dict[str, Any] | None = None) -> None:
         self._job = job
         self._proc: subprocess.Popen | None = None
         self._messages: queue.Queue = queue.Queue()
@@ -550,6 +563,7 @@ class SolverProcess:
         self._lock = threading.Lock()
         self._threads: list[threading.Thread] = []
         self._closed = False
+        self._job_sent = False
         self.t_start = 0.0
 
     @property
@@ -560,10 +574,30 @@ class SolverProcess:
     def returncode(self) -> int | None:
         return None if self._proc is None else self._proc.poll()
 
-    def start(self) -> None:
-        """Start the child and send it the job (raises ``OSError`` if it cannot start)."""
-        job, self._job = self._job, None
+    @property
+    def is_spare(self) -> bool:
+        """Spawned, still waiting for its job, and alive (:meth:`spawn`)."""
+        return self._proc is not None and not self._job_sent and self._proc.poll() is None
+
+    def start(self, job: dict[str, Any] | None = None) -> None:
+        """Start the child (unless :meth:`spawn` did) and send it the job, ``job`` or the one
+        given at construction (raises ``OSError`` if it cannot start)."""
+        job = job if job is not None else self._job
+        self._job = None
         data = pickle.dumps(job, protocol=pickle.HIGHEST_PROTOCOL)  # fails before the start
+        if self._proc is None:
+            self.spawn()
+        self._job_sent = True
+        try:
+            self._proc.stdin.write(_HEADER.pack(len(data)))
+            self._proc.stdin.write(data)
+            self._proc.stdin.flush()
+        except OSError:  # died at once: the reader reports the end, stderr says why
+            pass
+
+    def spawn(self) -> None:
+        """Start the child without a job: it imports the solver and waits (a spare, ready for
+        the next run; :meth:`start` sends the job, :meth:`close` ends an unused one)."""
         path = [p for p in sys.path if p]
         self.t_start = time.perf_counter()
         self._proc = subprocess.Popen(
@@ -580,12 +614,6 @@ class SolverProcess:
             t = threading.Thread(target=target, name=f"spfc-solver-{name}", daemon=True)
             t.start()
             self._threads.append(t)
-        try:
-            self._proc.stdin.write(_HEADER.pack(len(data)))
-            self._proc.stdin.write(data)
-            self._proc.stdin.flush()
-        except OSError:  # died at once: the reader reports the end, stderr says why
-            pass
 
     def _read_messages(self) -> None:
         stream = self._proc.stdout

@@ -22,6 +22,7 @@ from spfc_core.config import MatchConfig
 from spfc_core.datasets import GroundTruth
 
 from ..components.run import RunModel
+from ..solver_process import SolverProcess
 from .steps import StepQueue
 from .worker import MatchWorker, RunOutput, start_worker
 
@@ -63,6 +64,7 @@ class RunController(QObject):
         self.thread: QThread | None = None
         self.steps = StepQueue(self)
         self._closed = False
+        self._spare: SolverProcess | None = None
 
     @property
     def busy(self) -> bool:
@@ -90,7 +92,8 @@ class RunController(QObject):
         else:
             name = rematch["result"].parts[rematch["index"]].name
             self.run.start(config, append_as=f"re-match {name}")
-        self.worker = MatchWorker(full, parts, config, gts, pins=pins, rematch=rematch)
+        spare, self._spare = self._spare, None
+        self.worker = MatchWorker(full, parts, config, gts, pins=pins, rematch=rematch, spare=spare)
         q = Qt.ConnectionType.QueuedConnection
         self.worker.snapshot.connect(self._on_snapshot, q)
         self.worker.finished.connect(self._on_finished, q)
@@ -118,6 +121,9 @@ class RunController(QObject):
         """
         self._closed = True
         self.steps.clear()
+        if self._spare is not None:
+            self._spare.close()
+            self._spare = None
         if self.thread is None:
             return
         self.worker.cancel()
@@ -155,4 +161,22 @@ class RunController(QObject):
         if worker is not None:
             worker.deleteLater()
         if not self._closed:
+            if self.run.outcome == "finished":
+                self.prepare_spare()
             self.thread_finished.emit()
+
+    def prepare_spare(self) -> None:
+        """Spawn a solver child ahead of the next run (after a finished one, "Match again"
+        is likely): it imports the solver now, at low priority, and the next run starts
+        without that second. At most one; :meth:`close` ends it."""
+        if self._closed or (self._spare is not None and self._spare.is_spare):
+            return
+        if self._spare is not None:  # it died: reap it
+            self._spare.close()
+        spare = SolverProcess()
+        try:
+            spare.spawn()
+        except OSError as exc:
+            log.warning("cannot spawn a spare solver process: %s", exc)
+            return
+        self._spare = spare

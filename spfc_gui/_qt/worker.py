@@ -82,6 +82,9 @@ class MatchWorker(QObject):
         Picklable, called in the child before the match (tests, diagnostics).
     rematch : dict, optional
         Re-match one part instead (:func:`spfc_gui.rematch_run.rematch_entry`).
+    spare : SolverProcess, optional
+        A child spawned ahead (:meth:`SolverProcess.spawn`, its start-up already done) to
+        run the job in; a new child when it is gone.
 
     Signals
     -------
@@ -123,10 +126,12 @@ class MatchWorker(QObject):
         child_setup: Callable[[], Any] | None = None,
         pins: Sequence[Any] = (),
         rematch: dict[str, Any] | None = None,
+        spare: SolverProcess | None = None,
     ) -> None:
         super().__init__()
         self._pins = list(pins)
         self._rematch = rematch
+        self._spare = spare
         self._full, self._parts, self._config = full, list(parts), config
         self._gts = list(gts)
         self._in_process = bool(in_process)
@@ -195,20 +200,23 @@ class MatchWorker(QObject):
     # ---- child process -----------------------------------------------------------------
 
     def _run_child(self) -> None:
-        proc = SolverProcess(
-            make_job(
-                self._full,
-                self._parts,
-                self._config,
-                self._gts,
-                self._child_setup,
-                self._pins,
-                rematch=self._rematch,
-            )
+        job = make_job(
+            self._full,
+            self._parts,
+            self._config,
+            self._gts,
+            self._child_setup,
+            self._pins,
+            rematch=self._rematch,
         )
+        proc, self._spare = self._spare, None
+        if proc is not None and not proc.is_spare:  # the spare died meanwhile
+            proc.close()
+            proc = None
+        proc = proc if proc is not None else SolverProcess()
         try:
             try:
-                proc.start()
+                proc.start(job)
             except OSError as exc:
                 self._fail(f"cannot start the solver process: {exc}")
                 return
