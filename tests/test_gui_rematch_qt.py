@@ -84,6 +84,19 @@ def test_menu_lists_the_parts_enabled_with_a_result(matched):
     assert all(a.isEnabled() for a in actions)
 
 
+def test_rematch_runs_in_the_spare_child_spawned_after_the_run(matched):
+    window, outcomes, errors = matched
+    spare = window.runner._spare
+    assert spare is not None and spare.is_spare  # spawned when the match finished
+    n = len(outcomes)
+    assert window.start_rematch(1)
+    info = window.worker.child_info  # filled in place by the worker thread
+    _wait_end(window, outcomes, n + 1)
+    assert outcomes[-1] == "finished", errors
+    assert info["pid"] == spare.pid and info["gui_modules"] == []
+    assert window.runner._spare is not None and window.runner._spare.pid != spare.pid
+
+
 def test_cancelled_rematch_leaves_result_and_timeline(matched):
     window, outcomes, errors = matched
     result, labels = window.model.result, _labels(window.history)
@@ -126,8 +139,8 @@ def test_rematch_changes_only_that_part_and_appends_to_the_timeline(matched):
     assert now[-1] == "re-match bottom · final result"
     assert window.timeline.index == len(now) - 1
     window.show_frame(len(labels) - 1)  # scrub back to the earlier run's result
-    assert window.timeline.label.text().endswith("final result")
-    assert not window.timeline.label.text().split("·", 1)[1].strip().startswith("re-match")
+    assert window.timeline.label.text() == f"{len(labels)} / {len(now)} · {labels[-1]}"
+    assert labels[-1].endswith("final result") and "re-match bottom" not in labels[-1]
 
 
 # ---- moving pins -----------------------------------------------------------------------------
