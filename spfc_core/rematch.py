@@ -453,10 +453,10 @@ def rematch_part(
     if warm is not None:
         out.warm_start = _updated_warm(warm, state, index, parts, cfg.descriptors)
     reporter.emit(
-        "done",
+        "done",  # one-part arrays, expanded to the whole problem's like every snapshot
         outer=len(state.energy_history),
-        eta=etas.copy(),
-        p2p=[p.p2p.copy() for p in new_parts],
+        eta=state.etas.astype(np.float32),
+        p2p=[p2p.copy()],
         message="finished",
     )
     log.debug("re-matched part %d (%s) in %.2f s", index + 1, "reset" if reset else "warm", t4 - t0)

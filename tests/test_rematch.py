@@ -106,8 +106,17 @@ def test_rematch_reuses_the_warm_start(problem, monkeypatch):
     monkeypatch.setattr(spectral, "laplacian_eigenpairs", recorded)
     fail = lambda *a, **k: pytest.fail("descriptors computed again")  # noqa: E731
     monkeypatch.setattr(solver, "compute_descriptors", fail)
-    after = rematch_part(full, parts, result, 1, cfg)
+    snaps = []
+    after = rematch_part(full, parts, result, 1, cfg, callback=snaps.append)
     assert after.parts[0] is result.parts[0]
+    # every snapshot has the whole problem's maps in order; the last one is the result
+    maps = [s.p2p for s in snaps if s.p2p is not None]
+    sizes = [p.n_vertices for p in parts]
+    assert maps and all([len(m) for m in ms] == sizes for ms in maps)
+    assert all(np.array_equal(ms[0], result.parts[0].p2p) for ms in maps)
+    assert snaps[-1].stage == "done"
+    assert all(np.array_equal(a, b) for a, b in zip(snaps[-1].p2p, after.p2p, strict=True))
+    assert np.array_equal(snaps[-1].eta, after.etas)
     # the full shape is not decomposed again (the confidence's small region spectrum is)
     assert full.n_vertices not in sizes
     assert after.warm_start is not None and after.warm_start.full is result.warm_start.full
