@@ -298,6 +298,7 @@ def rematch_part(
         decimated working meshes.
     """
     from .confidence import part_confidences
+    from .dataterm import part_coefficients
     from .hamiltonian import PartRegularizerSet
     from .pipeline import MatchResult, PartResult, check_problem
     from .proposals import propose_regions
@@ -337,8 +338,6 @@ def rematch_part(
         g_data, f_data = (
             (g, f) if not state.pins else state.pins.landmark_descriptors(full_n, [part_n], g, f)
         )
-        from .dataterm import part_coefficients
-
         A = [part_coefficients(state.evecs_parts[0], part_n.mass, f_data[0])]
         regularizers = (
             PartRegularizerSet(full_n, [part_n], cfg.hamiltonian) if cfg.gamma1 > 0 else None
