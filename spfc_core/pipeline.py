@@ -12,6 +12,7 @@ import logging
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -99,6 +100,9 @@ class MatchResult:
         The pins the match used (file vertex order; :mod:`spfc_core.pins`).
     hints : list of Hint
         The region hints the match used (file vertex order; :mod:`spfc_core.hints`).
+    warm_start : WarmStart or None
+        The solver's precomputations a re-match of one part reuses
+        (:mod:`spfc_core.rematch`; ``match(keep_warm_start=True)``), else None.
     """
 
     parts: list[PartResult]
@@ -111,6 +115,7 @@ class MatchResult:
     working_resolution: dict | None = None
     pins: list[Pin] = field(default_factory=list)
     hints: list[Hint] = field(default_factory=list)
+    warm_start: Any = field(default=None, repr=False, compare=False)
 
     @property
     def p2p(self) -> list[NDArray[np.int64]]:
@@ -220,6 +225,7 @@ def match(
     cancel: CancelLike = None,
     pins: Sequence[Pin] | None = None,
     hints: Sequence[Hint] | None = None,
+    keep_warm_start: bool = False,
 ) -> MatchResult:
     """Match parts to a full shape: solver then refinement.
 
@@ -245,6 +251,10 @@ def match(
         (:mod:`spfc_core.hints`): "part i is here" seeds part i's initial region and pulls
         its indicator up there, "no part here" keeps every part's region off. Bad hints
         raise :class:`~spfc_core.hints.HintError`.
+    keep_warm_start : bool
+        Keep the normalised shapes (with their eigenpairs) and descriptors in
+        ``MatchResult.warm_start`` for :func:`spfc_core.rematch.rematch_part` (input
+        resolution only; tens of MB for a 10k-vertex problem).
 
     Returns
     -------
@@ -319,6 +329,10 @@ def match(
         result.timings["total"] = time.perf_counter() - t0
     result.pins = list(pins)
     result.hints = list(hints)
+    if keep_warm_start and working is None:
+        from .rematch import WarmStart
+
+        result.warm_start = WarmStart.from_state(state, config.solver.descriptors)
     reporter.emit(
         "done",
         outer=len(state.energy_history),

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import io
 import math
+import tokenize
 import zipfile
 from collections.abc import Sequence
 from pathlib import Path
@@ -127,7 +128,8 @@ class ArchiveReader:
                     header = np.lib.format.read_array_header_2_0(fh, MAX_NPY_HEADER)
                 else:
                     raise ValueError(f"unknown .npy version {version}")
-            except (ValueError, EOFError, SyntaxError, TypeError) as exc:
+            # numpy falls back to tokenize on a header that is not a literal: TokenError
+            except (ValueError, EOFError, SyntaxError, TypeError, tokenize.TokenError) as exc:
                 self.fail(f"{what}: not a valid .npy array ({exc})")
             header_len = fh.tell()
         arr_shape, fortran, dtype = header

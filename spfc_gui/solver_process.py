@@ -143,12 +143,14 @@ def evaluate_result(
     result: MatchResult,
     gts: Sequence[GroundTruth | None],
     cancel: CancelLike = None,
+    evaluator=None,
 ) -> tuple[list[PartEvaluation | None], dict]:
     """Evaluate every part that has ground truth.
 
     Per-vertex errors come first (cancellable, they fill the evaluator's distance cache), then
     :func:`spfc_core.evaluate.evaluate_result` reuses the cached rows, so the table and
-    ``report.json`` show the same numbers.
+    ``report.json`` show the same numbers. ``evaluator``: a
+    :class:`~spfc_core.evaluate.GeodesicEvaluator` (or a stand-in with its ``errors``) to use.
 
     Returns
     -------
@@ -159,7 +161,7 @@ def evaluate_result(
     from spfc_core.evaluate import GeodesicEvaluator, gt_region
     from spfc_core.evaluate import evaluate_result as report_evaluation
 
-    evaluator = GeodesicEvaluator(full)
+    evaluator = evaluator if evaluator is not None else GeodesicEvaluator(full)
     cancel_fn = as_cancel_fn(cancel) if cancel is not None else None
     maps = [
         g.vertex_map if g is not None else np.full(p.n_vertices, -1, np.int64)
@@ -212,6 +214,7 @@ def run_match(
         cancel=cancel,
         pins=pins or None,
         hints=hints or None,
+        keep_warm_start=True,  # a later "Match again" of one part reuses the spectra
     )
     output = RunOutput(result=result)
     if any(g is not None for g in gts):
@@ -287,12 +290,14 @@ def make_job(
     child_setup: Callable[[], Any] | None = None,
     pins: Sequence[Any] = (),
     hints: Sequence[Any] = (),
+    rematch: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """What the child needs: shapes as plain arrays, the config, the ground truths, the pins
     (plain (part, part_vertex, full_vertex) triples, file vertex order).
 
     ``child_setup`` (a picklable callable, e.g. ``functools.partial(exec, code)``; for tests
-    and diagnostics) is called in the child before the match.
+    and diagnostics) is called in the child before the match. ``rematch``
+    (:func:`spfc_gui.rematch_run.rematch_entry`) re-matches one part instead.
     """
     return {
         "full": shape_to_dict(full),
@@ -305,6 +310,7 @@ def make_job(
         "hints": [
             (h.part, int(h.full_vertex), h.kind) if hasattr(h, "kind") else tuple(h) for h in hints
         ],
+        "rematch": rematch,
     }
 
 
@@ -439,23 +445,29 @@ def child_main() -> None:
     os.dup2(2, 1)  # stray prints (C libraries) go to stderr, not into the message pipe
     faulthandler.enable()  # a segfault prints the Python stack on the forwarded stderr
     stdin = sys.stdin.buffer
-    job = read_message(stdin)
     cancel = threading.Event()
     channel = _Channel(msg_fd, cancel)
-    threading.Thread(target=_watch_stdin, args=(stdin, cancel), daemon=True).start()
     try:
-        # import what the run needs before reporting "started" (the start-up cost)
+        # import what the run needs before reporting "started" (the start-up cost), and
+        # before the job: a spare child spawned ahead of its run is ready when the job comes
         import spfc_core.evaluate  # noqa: F401
         import spfc_core.export  # noqa: F401
         import spfc_core.refine  # noqa: F401
+        import spfc_core.rematch  # noqa: F401
         import spfc_core.solver  # noqa: F401
 
         channel.send(
             (
                 "started",
-                {"pid": os.getpid(), "gui_modules": _gui_modules_loaded()},
+                {"pid": os.getpid(), "gui_modules": _gui_modules_loaded(), "cpu_s": _cpu_s()},
             )
         )
+        try:
+            job = read_message(stdin)
+        except EOFError:  # a spare never given a job: the parent closed it
+            channel.close()
+            _exit_now()
+        threading.Thread(target=_watch_stdin, args=(stdin, cancel), daemon=True).start()
         if job.get("child_setup") is not None:
             job["child_setup"]()
         full = shape_from_dict(job["full"])
@@ -464,16 +476,13 @@ def child_main() -> None:
             lambda s: channel.send(("snapshot", s)), job["snapshot_interval_s"]
         )
         try:
-            output = run_match(
-                full,
-                parts,
-                job["config"],
-                job["gts"],
-                throttle,
-                cancel,
-                job.get("pins"),
-                job.get("hints"),
-            )
+            args = (full, parts, job["config"], job["gts"], throttle, cancel, job.get("pins"))
+            if job.get("rematch") is not None:
+                from .rematch_run import run_rematch
+
+                output = run_rematch(*args, job["rematch"])
+            else:
+                output = run_match(*args, job.get("hints"))
         finally:
             throttle.flush()
             channel.send(("stats", _stats(t0, throttle)))
@@ -507,9 +516,16 @@ def _exit_now() -> None:
     os._exit(0)
 
 
+def _cpu_s() -> float:
+    """CPU seconds (user + system) of this process so far."""
+    t = os.times()
+    return t.user + t.system
+
+
 def _stats(t0: float, throttle: SnapshotThrottle) -> dict[str, Any]:
     info: dict[str, Any] = {
         "wall_s": time.perf_counter() - t0,
+        "cpu_s": _cpu_s(),
         "snapshots_in": throttle.n_in,
         "snapshots_out": throttle.n_out,
         "gui_modules": _gui_modules_loaded(),
@@ -546,7 +562,7 @@ class SolverProcess:
     child's pipe closed).
     """
 
-    def __init__(self, job: dict[str, Any]) -> None:
+    def __init__(self, job: dict[str, Any] | None = None) -> None:
         self._job = job
         self._proc: subprocess.Popen | None = None
         self._messages: queue.Queue = queue.Queue()
@@ -554,6 +570,7 @@ class SolverProcess:
         self._lock = threading.Lock()
         self._threads: list[threading.Thread] = []
         self._closed = False
+        self._job_sent = False
         self.t_start = 0.0
 
     @property
@@ -564,10 +581,30 @@ class SolverProcess:
     def returncode(self) -> int | None:
         return None if self._proc is None else self._proc.poll()
 
-    def start(self) -> None:
-        """Start the child and send it the job (raises ``OSError`` if it cannot start)."""
-        job, self._job = self._job, None
+    @property
+    def is_spare(self) -> bool:
+        """Spawned, still waiting for its job, and alive (:meth:`spawn`)."""
+        return self._proc is not None and not self._job_sent and self._proc.poll() is None
+
+    def start(self, job: dict[str, Any] | None = None) -> None:
+        """Start the child (unless :meth:`spawn` did) and send it the job, ``job`` or the one
+        given at construction (raises ``OSError`` if it cannot start)."""
+        job = job if job is not None else self._job
+        self._job = None
         data = pickle.dumps(job, protocol=pickle.HIGHEST_PROTOCOL)  # fails before the start
+        if self._proc is None:
+            self.spawn()
+        self._job_sent = True
+        try:
+            self._proc.stdin.write(_HEADER.pack(len(data)))
+            self._proc.stdin.write(data)
+            self._proc.stdin.flush()
+        except OSError:  # died at once: the reader reports the end, stderr says why
+            pass
+
+    def spawn(self) -> None:
+        """Start the child without a job: it imports the solver and waits (a spare, ready for
+        the next run; :meth:`start` sends the job, :meth:`close` ends an unused one)."""
         path = [p for p in sys.path if p]
         self.t_start = time.perf_counter()
         self._proc = subprocess.Popen(
@@ -584,12 +621,6 @@ class SolverProcess:
             t = threading.Thread(target=target, name=f"spfc-solver-{name}", daemon=True)
             t.start()
             self._threads.append(t)
-        try:
-            self._proc.stdin.write(_HEADER.pack(len(data)))
-            self._proc.stdin.write(data)
-            self._proc.stdin.flush()
-        except OSError:  # died at once: the reader reports the end, stderr says why
-            pass
 
     def _read_messages(self) -> None:
         stream = self._proc.stdout

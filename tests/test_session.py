@@ -375,6 +375,17 @@ def test_wrong_dtype(saved: Path) -> None:
     _refused(_rewrite(saved, members), "vertices", "dtype int64")
 
 
+def test_an_npy_header_that_is_not_a_literal(saved: Path) -> None:
+    """numpy parses such a header with tokenize, whose TokenError must become the message."""
+    header = b"{'descr': '<f8', 'fortran_order': False, 'shape': (162,"
+    header += b" " * (63 - len(header) % 64) + b"\n"
+    members = _members(saved)
+    members["meshes/full/vertices.npy"] = (
+        b"\x93NUMPY\x01\x00" + struct.pack("<H", len(header)) + header
+    )
+    _refused(_rewrite(saved, members), "vertices", "not a valid .npy array")
+
+
 def test_wrong_shape(saved: Path) -> None:
     members = _members(saved)
     members["meshes/part_0/faces.npy"] = _npy(np.zeros((5, 4), np.int64))

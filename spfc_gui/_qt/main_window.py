@@ -34,7 +34,7 @@ from spfc_core.config import MatchConfig
 
 from .. import files, palette
 from ..components import AppModel, History, Pick, ProblemModel, load_shapes
-from . import session_actions
+from . import rematch_actions, session_actions
 from .display import Display
 from .display_bar import DisplayBar
 from .gcfreeze import freeze_long_lived_objects, is_frozen
@@ -129,6 +129,7 @@ class MainWindow(QMainWindow):
         self._build_display_bar()
         build_menus(self)
         self.hints_tool = HintsTool(self)
+        rematch_actions.install(self)
         self.counts_label = QLabel(self)
         self.statusBar().addPermanentWidget(self.counts_label, stretch=1)
         self._live_timer = QTimer(self)
@@ -204,6 +205,7 @@ class MainWindow(QMainWindow):
         self._observe(m.picks.picked, self._on_picked)
         self._observe(m.pins.changed, self._show_pins)
         self._observe(m.pins.pending, self._on_pin_pending)
+        self._observe(m.pins.selected, self._on_pin_selected)
         self._observe(run.history_reset, self._on_history_reset)
         self._observe(run.progress, self._on_progress)
         self._observe(run.concluded, self._on_concluded)
@@ -494,6 +496,11 @@ class MainWindow(QMainWindow):
         self.run_started.emit()
         return True
 
+    def start_rematch(self, index: int) -> bool:
+        """Match part ``index`` again, the other parts fixed
+        (:func:`~spfc_gui._qt.rematch_actions.start_rematch`)."""
+        return rematch_actions.start_rematch(self, index)
+
     def cancel_match(self) -> None:
         """Ask a running match to stop (it stops at its next check, within about 0.2 s)."""
         if self.runner.cancel():
@@ -665,22 +672,27 @@ class MainWindow(QMainWindow):
     pin_mode = property(lambda self: self.action_pin_mode.isChecked())
 
     def place_pin(self, view: ShapeView, vertex: int) -> None:
-        """Pin mode: a part vertex starts a pin, the full vertex picked next finishes it."""
+        """Pin mode: a part vertex starts a pin, the full vertex picked next finishes it; a
+        pick on a pin's marker selects it, the next pick moves it
+        (:meth:`~spfc_gui.components.PinsModel.pick`)."""
         from spfc_core.pins import PinError
 
-        pins = self.app_model.pins
+        if view is not self.full_view and view not in self.parts_grid.views:
+            return
+        part = None if view is self.full_view else self.parts_grid.views.index(view)
         try:
-            if view is self.full_view:
-                pin = pins.complete(vertex)
-                self.statusBar().showMessage(
-                    f"pin {len(pins.pins)}: {self.model.part_names[pin.part]} vertex "
-                    f"{pin.part_vertex} ↔ full vertex {pin.full_vertex}",
-                    STATUS_MS,
-                )
-            elif view in self.parts_grid.views:
-                pins.begin(self.parts_grid.views.index(view), vertex)
+            text = self.app_model.pins.pick(part, vertex)
         except PinError as exc:
-            self.statusBar().showMessage(exc.problem, STATUS_MS)
+            text = exc.problem
+        self.statusBar().showMessage(text, STATUS_MS)
+
+    def _on_pin_selected(self, index) -> None:
+        """Mark the pin selected to be moved on both shapes (white), or clear the marks."""
+        marker = None if index is None else self.app_model.pins.markers()[index]
+        self.full_view.mark_vertex(None if marker is None else marker.full_vertex)
+        for i, v in enumerate(self.parts_grid.views):
+            on = marker is not None and marker.part == i
+            v.mark_vertex(marker.part_vertex if on else None)
 
     def _on_pin_pending(self, part, vertex) -> None:
         for i, v in enumerate(self.parts_grid.views):

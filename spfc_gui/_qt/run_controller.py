@@ -22,6 +22,7 @@ from spfc_core.config import MatchConfig
 from spfc_core.datasets import GroundTruth
 
 from ..components.run import RunModel
+from ..solver_process import SolverProcess
 from .steps import StepQueue
 from .worker import MatchWorker, RunOutput, start_worker
 
@@ -63,6 +64,7 @@ class RunController(QObject):
         self.thread: QThread | None = None
         self.steps = StepQueue(self)
         self._closed = False
+        self._spare: SolverProcess | None = None
 
     @property
     def busy(self) -> bool:
@@ -77,15 +79,25 @@ class RunController(QObject):
         gts: Sequence[GroundTruth | None],
         pins: Sequence = (),
         hints: Sequence = (),
+        rematch: dict | None = None,
     ) -> None:
         """Start a run in a worker thread (the previous run's end is shown first); ``pins``
-        and ``hints`` go to ``match(pins=..., hints=...)``."""
+        and ``hints`` go to ``match(pins=..., hints=...)``. ``rematch``
+        (:func:`spfc_gui.rematch_run.rematch_entry`) re-matches one part: its frames are
+        appended to the earlier run's."""
         if self.thread is None and self.steps.busy:
             self.steps.run_all()
         if self.busy or self.run.is_running:
             raise RuntimeError("a run is still on")
-        self.run.start(config)
-        self.worker = MatchWorker(full, parts, config, gts, pins=pins, hints=hints)
+        if rematch is None:
+            self.run.start(config)
+        else:
+            name = rematch["result"].parts[rematch["index"]].name
+            self.run.start(config, append_as=f"re-match {name}")
+        spare, self._spare = self._spare, None
+        self.worker = MatchWorker(
+            full, parts, config, gts, pins=pins, hints=hints, rematch=rematch, spare=spare
+        )
         q = Qt.ConnectionType.QueuedConnection
         self.worker.snapshot.connect(self._on_snapshot, q)
         self.worker.finished.connect(self._on_finished, q)
@@ -113,6 +125,9 @@ class RunController(QObject):
         """
         self._closed = True
         self.steps.clear()
+        if self._spare is not None:
+            self._spare.close()
+            self._spare = None
         if self.thread is None:
             return
         self.worker.cancel()
@@ -150,4 +165,22 @@ class RunController(QObject):
         if worker is not None:
             worker.deleteLater()
         if not self._closed:
+            if self.run.outcome == "finished":
+                self.prepare_spare()
             self.thread_finished.emit()
+
+    def prepare_spare(self) -> None:
+        """Spawn a solver child ahead of the next run (after a finished one, "Match again"
+        is likely): it imports the solver now, at low priority, and the next run starts
+        without that second. At most one; :meth:`close` ends it."""
+        if self._closed or (self._spare is not None and self._spare.is_spare):
+            return
+        if self._spare is not None:  # it died: reap it
+            self._spare.close()
+        spare = SolverProcess()
+        try:
+            spare.spawn()
+        except OSError as exc:
+            log.warning("cannot spawn a spare solver process: %s", exc)
+            return
+        self._spare = spare

@@ -80,6 +80,11 @@ class MatchWorker(QObject):
         Run in the worker thread instead of a child process (debugging, tests).
     child_setup : callable, optional
         Picklable, called in the child before the match (tests, diagnostics).
+    rematch : dict, optional
+        Re-match one part instead (:func:`spfc_gui.rematch_run.rematch_entry`).
+    spare : SolverProcess, optional
+        A child spawned ahead (:meth:`SolverProcess.spawn`, its start-up already done) to
+        run the job in; a new child when it is gone.
 
     Signals
     -------
@@ -121,10 +126,14 @@ class MatchWorker(QObject):
         child_setup: Callable[[], Any] | None = None,
         pins: Sequence[Any] = (),
         hints: Sequence[Any] = (),
+        rematch: dict[str, Any] | None = None,
+        spare: SolverProcess | None = None,
     ) -> None:
         super().__init__()
         self._pins = list(pins)
         self._hints = list(hints)
+        self._rematch = rematch
+        self._spare = spare
         self._full, self._parts, self._config = full, list(parts), config
         self._gts = list(gts)
         self._in_process = bool(in_process)
@@ -174,16 +183,14 @@ class MatchWorker(QObject):
 
     def _run_in_process(self) -> None:
         try:
-            output = run_match(
-                self._full,
-                self._parts,
-                self._config,
-                self._gts,
-                self.snapshot.emit,
-                self._cancel,
-                self._pins,
-                self._hints,
-            )
+            args = (self._full, self._parts, self._config, self._gts, self.snapshot.emit,
+                    self._cancel, self._pins)  # fmt: skip
+            if self._rematch is not None:
+                from ..rematch_run import run_rematch
+
+                output = run_rematch(*args, self._rematch)
+            else:
+                output = run_match(*args, self._hints)
         except Cancelled:
             self.cancelled.emit()
         except Exception as exc:  # noqa: BLE001 (any solver bug must reach the user as a dialog)
@@ -195,20 +202,24 @@ class MatchWorker(QObject):
     # ---- child process -----------------------------------------------------------------
 
     def _run_child(self) -> None:
-        proc = SolverProcess(
-            make_job(
-                self._full,
-                self._parts,
-                self._config,
-                self._gts,
-                self._child_setup,
-                self._pins,
-                hints=self._hints,
-            )
+        job = make_job(
+            self._full,
+            self._parts,
+            self._config,
+            self._gts,
+            self._child_setup,
+            self._pins,
+            hints=self._hints,
+            rematch=self._rematch,
         )
+        proc, self._spare = self._spare, None
+        if proc is not None and not proc.is_spare:  # the spare died meanwhile
+            proc.close()
+            proc = None
+        proc = proc if proc is not None else SolverProcess()
         try:
             try:
-                proc.start()
+                proc.start(job)
             except OSError as exc:
                 self._fail(f"cannot start the solver process: {exc}")
                 return
