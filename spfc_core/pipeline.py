@@ -295,7 +295,7 @@ def match(
     )
     if working is not None:
         with threadpool_limits(limits=config.blas_threads, user_api="blas"):
-            result = working.carry_back(result, state, config, reporter)
+            result = working.carry_back(result, config, reporter)
         if pin_set:
             for pr, p2p in zip(result.parts, pin_set.impose(result.p2p), strict=True):
                 pr.p2p = p2p

@@ -14,13 +14,16 @@ returns a :class:`~spfc_core.pipeline.MatchResult` on the input meshes:
   working functions to the input vertices;
 * indicators η and labels: ``η_in = P η_work`` (the partition of unity is kept), labels by the
   largest η;
-* point maps: one last nearest-neighbour step in the spectral domain at input resolution,
-  with the working eigenbases interpolated to the input vertices and the functional map of the
-  refined working map (:func:`spectral_upsample`), among the input full vertices within
-  :data:`UPSAMPLE_RINGS` working rings of the working target: every input part vertex gets an
-  input full vertex, finer than the working mesh resolves, at a cost linear in the input
-  size. The solver's map and the live progress maps are composed instead (input part vertex
-  → its nearest working vertex → mapped working full vertex → nearest input full vertex).
+* point maps: every input part vertex sits on a working triangle; its image is the same
+  barycentric combination of the images of the triangle's corners under the refined working
+  map, and it goes to the input full vertex nearest to that point among the input full
+  vertices within :data:`UPSAMPLE_RINGS` working rings of its nearest corner's image
+  (:func:`barycentric_upsample`): as smooth as the working map between working vertices,
+  every input full vertex reachable, at a cost linear in the input size. (A last
+  nearest-neighbour step in the working eigenbases interpolated to the input vertices was
+  measured worse: the k ≤ 90 bases do not resolve detail below the working edge length.)
+  The solver's map and the live progress maps are composed instead (input part vertex → its
+  nearest working vertex → mapped working full vertex → nearest input full vertex).
 
 ``C`` and ``Q`` of the result stay in the working meshes' bases.
 
@@ -61,7 +64,6 @@ from .progress import CancelLike, Reporter, Snapshot
 if TYPE_CHECKING:  # pragma: no cover
     from .config import MatchConfig
     from .pipeline import MatchResult
-    from .solver import SolverState
 
 log = logging.getLogger(__name__)
 
@@ -69,6 +71,8 @@ log = logging.getLogger(__name__)
 #: full shape's density gives its area (SHREC'16 parts are up to 2.4x denser than their null
 #: shapes and match at their own resolution).
 PART_DENSITY_SLACK = 3.0
+#: A decimated part gets this many times the working full shape's density.
+PART_DENSITY = 1.0
 #: A decimated part keeps at least this many vertices.
 MIN_PART_VERTICES = 1000
 #: fast-simplification aggressiveness, tried in order until the result has at most
@@ -119,8 +123,9 @@ def working_sizes(full: Shape, parts: list[Shape], working_vertices: int) -> lis
     sizes: list[int | None] = [working_vertices if full.n_vertices > working_vertices else None]
     density = min(full.n_vertices, working_vertices) / full.area
     for p in parts:
-        target = max(MIN_PART_VERTICES, math.ceil(density * p.area))
-        sizes.append(target if p.n_vertices > PART_DENSITY_SLACK * target else None)
+        limit = max(MIN_PART_VERTICES, math.ceil(density * p.area))
+        target = max(MIN_PART_VERTICES, math.ceil(PART_DENSITY * density * p.area))
+        sizes.append(target if p.n_vertices > PART_DENSITY_SLACK * limit else None)
     return sizes
 
 
@@ -448,7 +453,7 @@ class Prolongation:
 
 
 # --------------------------------------------------------------------------------------------
-# Spectral upsampling of the maps
+# Carrying the maps to the input vertices
 # --------------------------------------------------------------------------------------------
 
 
@@ -468,60 +473,60 @@ def candidate_matrix(work_full: Shape, full_prolong: Prolongation, rings: int) -
     return out
 
 
-def spectral_upsample(
-    evecs_part: NDArray,
-    mass_part: NDArray,
-    evecs_full: NDArray,
+def barycentric_upsample(
     work_map: NDArray,
+    work_full: Shape,
     part_prolong: Prolongation,
-    full_prolong: Prolongation,
+    full_input: Shape,
     candidates: sp.csr_matrix,
-    k_part: int,
-    k_full: int,
     cancel: Callable[[], bool] | None = None,
 ) -> NDArray[np.int64]:
-    """The last ZoomOut step at input resolution, in the working bases interpolated there.
+    """A working map carried to the input vertices by barycentric interpolation of its image.
 
-    The functional map of the working map, ``C = Φ_Xᵀ M_X Φ_Y[T]`` (``k_part × k_full``), is
-    kept; every input part vertex goes to the input full vertex whose row of ``(P_Y Φ_Y) Cᵀ``
-    is nearest to its row of ``P_X Φ_X``, among the input vertices around the working target
-    of its nearest working vertex (``candidates``): a refinement below the working mesh's
-    resolution that never moves a point farther than the candidate rings.
+    An input part vertex lies on a working triangle with barycentric weights ``w``; its image is
+    the point ``sum_j w_j y(T(c_j))`` of the working full shape (``T`` the working map, ``c_j``
+    the triangle's corners), and it goes to the input full vertex nearest to that point among
+    the input vertices around the working target of its nearest working vertex
+    (``candidates``). An input vertex at a working vertex keeps that vertex's image; between
+    working vertices the map is as smooth as the working map, and where the corners map far
+    apart (a seam of the map) the choice stays within the candidate rings of the nearest
+    corner's image.
 
     Parameters
     ----------
-    evecs_part : (n_x, K_x) ndarray
-        Working part eigenvectors (mass-orthonormal).
-    mass_part : (n_x,) ndarray
-    evecs_full : (n_y, K_y) ndarray
     work_map : (n_x,) int64 ndarray
-        Refined working map part → full (−1 rows are left out of the fit and stay −1).
-    part_prolong, full_prolong : Prolongation
+        Working map part → full (−1 = no match; such corners are left out of the weights).
+    work_full : Shape
+        The working full shape.
+    part_prolong : Prolongation
+        The part's input vertices on its working mesh.
+    full_input : Shape
+        The input full shape.
     candidates : (n_y, n_y_input) sparse CSR matrix
         :func:`candidate_matrix`.
-    k_part, k_full : int
-        Sizes of the last ZoomOut step.
     cancel : callable, optional
 
     Returns
     -------
     (n_x_input,) int64 ndarray
-        Input full vertex of every input part vertex.
+        Input full vertex of every input part vertex (−1 where the nearest corner has none).
     """
     from .errors import Cancelled
-    from .zoomout import fit_C
 
     work_map = np.asarray(work_map, dtype=np.int64)
-    rows = np.flatnonzero(work_map >= 0)
-    C = fit_C(evecs_part[:, :k_part], mass_part, evecs_full[:, :k_full], work_map[rows], rows=rows)
-    # float32: neighbouring input vertices differ in the 3rd-4th digit of their embeddings
-    query = np.asarray(part_prolong.matrix @ evecs_part[:, :k_part], dtype=np.float32)
-    database = (np.asarray(full_prolong.matrix @ evecs_full[:, :k_full]) @ C.T).astype(np.float32)
-    sq_norms = np.einsum("nd,nd->n", database, database)
-    target = work_map[part_prolong.nearest_work]  # working target of every input part vertex
-    out = np.full(len(query), -1, dtype=np.int64)
+    ok_map = np.flatnonzero(work_map >= 0)
+    image = sp.csr_matrix(
+        (np.ones(len(ok_map)), (ok_map, work_map[ok_map])),
+        shape=(len(work_map), work_full.n_vertices),
+    )
+    weights = (part_prolong.matrix @ image).tocsr()  # input part vertex → working full vertex
+    total = np.asarray(weights.sum(axis=1)).ravel()
+    points = (weights @ work_full.vertices) / np.maximum(total, 1e-300)[:, None]
+    target = work_map[part_prolong.nearest_work]
+    out = np.full(len(target), -1, dtype=np.int64)
     ok = np.flatnonzero(target >= 0)
     indptr, indices = candidates.indptr, candidates.indices
+    verts = full_input.vertices
     for s0 in range(0, len(ok), _UPSAMPLE_CHUNK):
         if cancel is not None and cancel():
             raise Cancelled("cancelled by the user")
@@ -531,8 +536,8 @@ def spectral_upsample(
         owner = np.repeat(np.arange(len(qi)), counts)
         start = np.repeat(indptr[t] - np.cumsum(counts) + counts, counts)
         cand = indices[start + np.arange(int(counts.sum()))]
-        # ||d||² − 2 q·d (the query's own norm does not change its ranking)
-        d2 = sq_norms[cand] - 2.0 * np.einsum("cd,cd->c", database[cand], query[qi][owner])
+        diff = verts[cand] - points[qi][owner]
+        d2 = np.einsum("cd,cd->c", diff, diff)
         first = np.r_[0, np.cumsum(counts)[:-1]]
         best = d2 == np.repeat(np.minimum.reduceat(d2, first), counts)
         hit = np.flatnonzero(best)
@@ -602,7 +607,7 @@ class WorkingProblem:
         return dataclasses.replace(snap, **changes) if changes else snap
 
     def carry_back(
-        self, result: MatchResult, state: SolverState, config: MatchConfig, reporter: Reporter
+        self, result: MatchResult, config: MatchConfig, reporter: Reporter
     ) -> MatchResult:
         """The working result on the input meshes (see the module docstring).
 
@@ -610,8 +615,6 @@ class WorkingProblem:
         ----------
         result : MatchResult
             The result on the working meshes.
-        state : SolverState
-            The solver's state (working bases and masses).
         config : MatchConfig
         reporter : Reporter
             For cancellation.
@@ -621,8 +624,6 @@ class WorkingProblem:
         t0 = time.perf_counter()
         reporter.emit("zoomout", message="carrying the maps to the input meshes")
         etas = self.eta_to_input(result.etas)
-        k = state.evecs_full.shape[1]
-        refine_cfg = config.refine
         new_parts = []
         candidates = None
         for i, (pr, prolong) in enumerate(zip(result.parts, self.part_prolongs, strict=True)):
@@ -631,25 +632,14 @@ class WorkingProblem:
             if not (prolong.reduced or self.full_prolong.reduced):
                 p2p = pr.p2p.copy()
             else:
-                r = float(np.clip(state.r[i], 1.0, k))
-                kz = refine_cfg.zoomout.k_end
-                k_part = int(round(r)) if kz is None else int(kz)
-                k_part = max(1, min(k_part, state.evecs_parts[i].shape[1]))
-                k_full = min(k, max(1, math.ceil(k_part * k / r - 1e-9)))
-                if refine_cfg.zoomout.k_full_max is not None:
-                    k_full = min(k_full, int(refine_cfg.zoomout.k_full_max))
                 if candidates is None:
                     candidates = candidate_matrix(self.work_full, self.full_prolong, UPSAMPLE_RINGS)
-                p2p = spectral_upsample(
-                    state.evecs_parts[i],
-                    state.parts[i].mass,
-                    state.evecs_full,
+                p2p = barycentric_upsample(
                     pr.p2p,
+                    self.work_full,
                     prolong,
-                    self.full_prolong,
+                    self.full,
                     candidates,
-                    k_part,
-                    k_full,
                     cancel=reporter.cancelled,
                 )
             new_parts.append(
@@ -741,7 +731,7 @@ def reduce_problem(
     seconds = time.perf_counter() - t0
     info = {
         "working_vertices": int(config.working_vertices),
-        "method": "fast-simplification quadric decimation; spectral upsampling of the maps",
+        "method": "fast-simplification quadric decimation; barycentric carry-back of the maps",
         "full": records[0],
         "parts": records[1:],
         "seconds": seconds,

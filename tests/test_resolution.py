@@ -10,6 +10,7 @@ import warnings
 import numpy as np
 import pytest
 import trimesh
+from scipy.spatial import cKDTree
 from threadpoolctl import threadpool_limits
 
 from spfc_core import Shape
@@ -243,6 +244,30 @@ def test_a_part_whose_boundary_corners_are_cut_is_still_decimated(problems, monk
         problem = res.reduce_problem(big_full, big_parts, _config(WORKING))
     record = problem.info["parts"][0]
     assert record["reduced"] and 0.8 * sizes[1] < record["working_vertices"] < 1.3 * sizes[1]
+
+
+def test_a_working_map_comes_back_exactly_between_working_vertices() -> None:
+    """An exact working map (a shift by one working edge) is exact at every input vertex, not
+    only at those on working vertices (the nearest-vertex composition rounds the others to a
+    working vertex's image; the eigenbases do not resolve below the working edge)."""
+    coarse, fine = grid(11), grid(41)  # fine vertices at 1/4 of a working edge
+    shift = 0.1  # one working edge
+    inside = coarse.vertices[:, 0] < 1.0 - 1e-9
+    target = cKDTree(coarse.vertices).query(coarse.vertices + [shift, 0.0, 0.0])[1]
+    work_map = np.where(inside, target, -1)
+    part_prolong = res.Prolongation.between(fine, coarse)
+    full_prolong = res.Prolongation.between(fine, coarse)
+    candidates = res.candidate_matrix(coarse, full_prolong, res.UPSAMPLE_RINGS)
+    p2p = res.barycentric_upsample(work_map, coarse, part_prolong, fine, candidates)
+    x = fine.vertices
+    exact = x[:, 0] < 0.9 - 1e-9  # every corner of their working triangle is mapped
+    want = cKDTree(x).query(x[exact] + [shift, 0.0, 0.0])[1]
+    np.testing.assert_array_equal(p2p[exact], want)
+    between = exact & (np.abs(x[:, 0] / 0.1 - np.round(x[:, 0] / 0.1)) > 1e-6)
+    assert between.sum() > 1000  # most fine vertices lie between working vertices
+    composed = part_prolong.vertex_map(work_map, full_prolong)
+    assert np.mean(composed[between] != want[between[exact]]) > 0.5  # what the old way gave
+    assert np.all(p2p[x[:, 0] > 1.0 - 1e-9] == -1)  # on unmapped working edges: unmapped
 
 
 # ---- the large problem ---------------------------------------------------------------------
