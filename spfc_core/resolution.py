@@ -157,18 +157,24 @@ def mean_edge_length(shape: Shape) -> float:
     return float(np.linalg.norm(shape.vertices[e[:, 0]] - shape.vertices[e[:, 1]], axis=1).mean())
 
 
+def _pinched_boundary_vertices(shape: Shape) -> int:
+    """Vertices on more than two boundary edges."""
+    counts = np.bincount(shape.boundary_edges.ravel(), minlength=shape.n_vertices)
+    return int((counts > 2).sum())
+
+
 def working_mesh_problems(original: Shape, reduced: Shape, corners: bool = True) -> list[str]:
     """What makes ``reduced`` unusable as a working mesh of ``original`` (empty = valid).
 
     ``corners=False`` skips the last check (the input boundary's corners within two working
     edges), the only one a usable working mesh may fail (:func:`decimate_valid`).
 
-    Checks: no zero-area or non-manifold face configuration (every boundary vertex on exactly
-    two boundary edges), the same number of connected components and boundary loops, the same
-    Euler characteristic, the area within 5 %; the working boundary vertices within half a
-    working edge (the reduced mesh's mean edge length) of the input boundary polyline, and the
-    input boundary vertices within two working edges of the working boundary (a coarser
-    polyline cuts the input's sharp corners).
+    Checks: no zero-area face, no more non-manifold edges and pinched boundary vertices (on
+    more than two boundary edges) than the input has, the same number of connected components
+    and boundary loops, the same Euler characteristic, the area within 5 %; the working
+    boundary vertices within half a working edge (the reduced mesh's mean edge length) of the
+    input boundary polyline, and the input boundary vertices within two working edges of the
+    working boundary (a coarser polyline cuts the input's sharp corners).
     """
     problems = []
     scale = float(np.ptp(original.vertices, axis=0).max())
@@ -176,11 +182,14 @@ def working_mesh_problems(original: Shape, reduced: Shape, corners: bool = True)
         problems.append(
             f"{int((reduced.face_areas <= 1e-12 * scale * scale).sum())} zero-area faces"
         )
-    if len(reduced.nonmanifold_edges):
-        problems.append(f"{len(reduced.nonmanifold_edges)} non-manifold edges")
-    counts = np.bincount(reduced.boundary_edges.ravel(), minlength=reduced.n_vertices)
-    if np.any(counts > 2):
-        problems.append(f"{int((counts > 2).sum())} pinched boundary vertices")
+    # defects the input already has are not the decimation's (a SHREC'16 cat has 12
+    # non-manifold edges); more of them than the input has are
+    n_nm, n_nm_in = len(reduced.nonmanifold_edges), len(original.nonmanifold_edges)
+    if n_nm > n_nm_in:
+        problems.append(f"{n_nm} non-manifold edges (the input has {n_nm_in})")
+    n_pinch, n_pinch_in = _pinched_boundary_vertices(reduced), _pinched_boundary_vertices(original)
+    if n_pinch > n_pinch_in:
+        problems.append(f"{n_pinch} pinched boundary vertices (the input has {n_pinch_in})")
     if reduced.n_components != original.n_components:
         problems.append(f"{reduced.n_components} components instead of {original.n_components}")
     n_loops, n_loops_in = len(reduced.boundary_loops), len(original.boundary_loops)

@@ -192,6 +192,52 @@ def test_working_mesh_problems_finds_a_hole_and_a_moved_boundary() -> None:
     assert any("boundary" in p or "area" in p for p in problems)
 
 
+def _with_double_fin(shape: Shape, face: int) -> Shape:
+    """``shape`` with two triangles more on the first edge of ``face``: that edge becomes
+    non-manifold (4 faces) and the fin's rim a new boundary loop."""
+    a, b, _ = shape.faces[face]
+    up = np.array([0.0, 0.0, 0.05])
+    mid = 0.5 * (shape.vertices[a] + shape.vertices[b])
+    n = shape.n_vertices
+    v = np.r_[shape.vertices, [mid + up, mid + 2 * up]]
+    f = np.r_[shape.faces, [[a, b, n], [b, a, n + 1]]]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", MeshWarning)
+        return Shape.from_arrays(v, f, name=shape.name, warn_topology=False)
+
+
+def test_defects_the_input_already_has_do_not_fail_the_checks() -> None:
+    """A non-manifold input (the SHREC'16 cat null has 12 non-manifold edges) has a valid
+    working mesh with as many; only defects the decimation adds count."""
+    finned = _with_double_fin(grid(21), 100)
+    assert len(finned.nonmanifold_edges) == 1
+    assert res.working_mesh_problems(finned, finned) == []
+    twice = _with_double_fin(finned, 500)
+    assert any(
+        "2 non-manifold edges (the input has 1)" in p
+        for p in res.working_mesh_problems(finned, twice)
+    )
+
+
+@pytest.mark.data
+def test_the_shrec16_cat_null_decimates_validly() -> None:
+    import os
+
+    from spfc_core.datasets import Shrec16Partial
+
+    root = os.environ.get("SPFC_DATA")
+    if not root:
+        pytest.skip("SPFC_DATA is unset (folder with shrec16_partial_train/)")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", MeshWarning)
+        full = Shrec16Partial(f"{root}/shrec16_partial_train").load("cuts_cat_shape_1").full
+    big = _subdivided(full)  # 40k vertices, 4x the non-manifold edges
+    assert len(big.nonmanifold_edges) > 0  # premise: the input is non-manifold
+    reduced, problems = res.decimate(big, full.n_vertices)
+    assert reduced is not None, problems
+    assert 0.8 * full.n_vertices < reduced.n_vertices < 1.25 * full.n_vertices
+
+
 def test_failed_decimation_matches_at_input_resolution(problems, monkeypatch) -> None:
     _, big_full, big_parts = problems
 
