@@ -71,8 +71,6 @@ log = logging.getLogger(__name__)
 #: full shape's density gives its area (SHREC'16 parts are up to 2.4x denser than their null
 #: shapes and match at their own resolution).
 PART_DENSITY_SLACK = 3.0
-#: A decimated part gets this many times the working full shape's density.
-PART_DENSITY = 1.0
 #: A decimated part keeps at least this many vertices.
 MIN_PART_VERTICES = 1000
 #: fast-simplification aggressiveness, tried in order until the result has at most
@@ -123,9 +121,8 @@ def working_sizes(full: Shape, parts: list[Shape], working_vertices: int) -> lis
     sizes: list[int | None] = [working_vertices if full.n_vertices > working_vertices else None]
     density = min(full.n_vertices, working_vertices) / full.area
     for p in parts:
-        limit = max(MIN_PART_VERTICES, math.ceil(density * p.area))
-        target = max(MIN_PART_VERTICES, math.ceil(PART_DENSITY * density * p.area))
-        sizes.append(target if p.n_vertices > PART_DENSITY_SLACK * limit else None)
+        target = max(MIN_PART_VERTICES, math.ceil(density * p.area))
+        sizes.append(target if p.n_vertices > PART_DENSITY_SLACK * target else None)
     return sizes
 
 
