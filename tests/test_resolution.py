@@ -10,6 +10,7 @@ import warnings
 import numpy as np
 import pytest
 import trimesh
+from scipy.spatial import cKDTree
 from threadpoolctl import threadpool_limits
 
 from spfc_core import Shape
@@ -191,6 +192,52 @@ def test_working_mesh_problems_finds_a_hole_and_a_moved_boundary() -> None:
     assert any("boundary" in p or "area" in p for p in problems)
 
 
+def _with_double_fin(shape: Shape, face: int) -> Shape:
+    """``shape`` with two triangles more on the first edge of ``face``: that edge becomes
+    non-manifold (4 faces) and the fin's rim a new boundary loop."""
+    a, b, _ = shape.faces[face]
+    up = np.array([0.0, 0.0, 0.05])
+    mid = 0.5 * (shape.vertices[a] + shape.vertices[b])
+    n = shape.n_vertices
+    v = np.r_[shape.vertices, [mid + up, mid + 2 * up]]
+    f = np.r_[shape.faces, [[a, b, n], [b, a, n + 1]]]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", MeshWarning)
+        return Shape.from_arrays(v, f, name=shape.name, warn_topology=False)
+
+
+def test_defects_the_input_already_has_do_not_fail_the_checks() -> None:
+    """A non-manifold input (the SHREC'16 cat null has 12 non-manifold edges) has a valid
+    working mesh with as many; only defects the decimation adds count."""
+    finned = _with_double_fin(grid(21), 100)
+    assert len(finned.nonmanifold_edges) == 1
+    assert res.working_mesh_problems(finned, finned) == []
+    twice = _with_double_fin(finned, 500)
+    assert any(
+        "2 non-manifold edges (the input has 1)" in p
+        for p in res.working_mesh_problems(finned, twice)
+    )
+
+
+@pytest.mark.data
+def test_the_shrec16_cat_null_decimates_validly() -> None:
+    import os
+
+    from spfc_core.datasets import Shrec16Partial
+
+    root = os.environ.get("SPFC_DATA")
+    if not root:
+        pytest.skip("SPFC_DATA is unset (folder with shrec16_partial_train/)")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", MeshWarning)
+        full = Shrec16Partial(f"{root}/shrec16_partial_train").load("cuts_cat_shape_1").full
+    big = _subdivided(full)  # 40k vertices, 4x the non-manifold edges
+    assert len(big.nonmanifold_edges) > 0  # premise: the input is non-manifold
+    reduced, problems = res.decimate(big, full.n_vertices)
+    assert reduced is not None, problems
+    assert 0.8 * full.n_vertices < reduced.n_vertices < 1.25 * full.n_vertices
+
+
 def test_failed_decimation_matches_at_input_resolution(problems, monkeypatch) -> None:
     _, big_full, big_parts = problems
 
@@ -243,6 +290,30 @@ def test_a_part_whose_boundary_corners_are_cut_is_still_decimated(problems, monk
         problem = res.reduce_problem(big_full, big_parts, _config(WORKING))
     record = problem.info["parts"][0]
     assert record["reduced"] and 0.8 * sizes[1] < record["working_vertices"] < 1.3 * sizes[1]
+
+
+def test_a_working_map_comes_back_exactly_between_working_vertices() -> None:
+    """An exact working map (a shift by one working edge) is exact at every input vertex, not
+    only at those on working vertices (the nearest-vertex composition rounds the others to a
+    working vertex's image; the eigenbases do not resolve below the working edge)."""
+    coarse, fine = grid(11), grid(41)  # fine vertices at 1/4 of a working edge
+    shift = 0.1  # one working edge
+    inside = coarse.vertices[:, 0] < 1.0 - 1e-9
+    target = cKDTree(coarse.vertices).query(coarse.vertices + [shift, 0.0, 0.0])[1]
+    work_map = np.where(inside, target, -1)
+    part_prolong = res.Prolongation.between(fine, coarse)
+    full_prolong = res.Prolongation.between(fine, coarse)
+    candidates = res.candidate_matrix(coarse, full_prolong, res.UPSAMPLE_RINGS)
+    p2p = res.barycentric_upsample(work_map, coarse, part_prolong, fine, candidates)
+    x = fine.vertices
+    exact = x[:, 0] < 0.9 - 1e-9  # every corner of their working triangle is mapped
+    want = cKDTree(x).query(x[exact] + [shift, 0.0, 0.0])[1]
+    np.testing.assert_array_equal(p2p[exact], want)
+    between = exact & (np.abs(x[:, 0] / 0.1 - np.round(x[:, 0] / 0.1)) > 1e-6)
+    assert between.sum() > 1000  # most fine vertices lie between working vertices
+    composed = part_prolong.vertex_map(work_map, full_prolong)
+    assert np.mean(composed[between] != want[between[exact]]) > 0.5  # what the old way gave
+    assert np.all(p2p[x[:, 0] > 1.0 - 1e-9] == -1)  # on unmapped working edges: unmapped
 
 
 # ---- the large problem ---------------------------------------------------------------------
