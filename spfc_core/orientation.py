@@ -63,9 +63,11 @@ class OrientationConfig:
     polish : bool
         Run :func:`orientation_trimmed_zoomout` on the kept map (it repairs maps of which a
         patch is reversed, which no global symmetry undoes).
-    polish_k0 : int
-        First part size of that restart (the demo's torso: 0.063 → 0.023 from 16, and part 1
-        0.0107 → 0.0111 from 10 against 0.0102 from 16).
+    polish_k0 : tuple of int
+        First part sizes of that restart: one restart from each, the lowest
+        :func:`candidate_energy` is kept. Where a restart ends depends on its first size (a
+        reversed patch is carried back from one size and stays a fixed point from another), so
+        a single size is a knife's edge; the energy tells the restarts apart.
     polish_step : int
     polish_extra : int
         Extra iterations at the final size.
@@ -79,7 +81,7 @@ class OrientationConfig:
     n_refined: int = 2
     margin: float = 0.0
     polish: bool = True
-    polish_k0: int = 16
+    polish_k0: tuple[int, ...] = (16, 12, 10, 8)
     polish_step: int = 4
     polish_extra: int = 2
     good_level: float = 0.5
@@ -271,14 +273,16 @@ def orientation_trimmed_zoomout(
     mask: NDArray | None,
     cfg: OrientationConfig | None = None,
     cancel: Callable[[], bool] | None = None,
+    k0: int | None = None,
 ) -> NDArray[np.int64]:
     """ZoomOut restarted from ``p2p`` whose functional maps are fitted only on the vertices
     where the current map keeps the orientation (:func:`consistent_vertices`).
 
     A map of which one patch is reversed is a fixed point of plain ZoomOut. Fitting ``C`` on
-    the consistent vertices only, from a small size up (``polish_k0`` → ``r``, rectangular
-    growth as in :func:`spfc_core.zoomout.schedule`), lets the smooth low-frequency map of the
-    correct majority carry the reversed patch back into place.
+    the consistent vertices only, from a small size up (``k0`` → ``r``, rectangular growth as
+    in :func:`spfc_core.zoomout.schedule`), lets the smooth low-frequency map of the correct
+    majority carry the reversed patch back into place. ``k0`` defaults to the first of
+    ``cfg.polish_k0``.
 
     Returns
     -------
@@ -291,7 +295,7 @@ def orientation_trimmed_zoomout(
     p2p = _check_map(p2p, part, full)
     k = evecs_full.shape[1]
     k_end = int(np.clip(round(r), 1, evecs_part.shape[1]))
-    k0 = min(int(cfg.polish_k0), k_end)
+    k0 = min(int(cfg.polish_k0[0] if k0 is None else k0), k_end)
     sizes = schedule(k0, k_end, max(int(cfg.polish_step), 1), float(np.clip(r, 1, k)), k, k)
     sizes += [sizes[-1]] * max(int(cfg.polish_extra), 0)
     targets = np.flatnonzero(mask) if mask is not None else np.arange(full.n_vertices)
@@ -376,7 +380,7 @@ def choose_orientation(
     mask: NDArray,
     refine_fn: Callable[[NDArray], NDArray],
     cfg: OrientationConfig | None = None,
-    polish_fn: Callable[[NDArray], NDArray] | None = None,
+    polish_fn: Callable[[NDArray, int], NDArray] | None = None,
 ) -> OrientationChoice:
     """Multi-hypothesis step: keep the refined map or a refined symmetric candidate.
 
@@ -395,8 +399,9 @@ def choose_orientation(
         ``refine_fn(init_p2p) -> p2p``, the refinement the input map came from.
     cfg : OrientationConfig, optional
     polish_fn : callable, optional
-        ``polish_fn(p2p) -> p2p`` run on the kept map (:func:`orientation_trimmed_zoomout`);
-        its result is kept when its energy is not higher.
+        ``polish_fn(p2p, k0) -> p2p`` run on the kept map from every first size ``k0`` of
+        ``cfg.polish_k0`` (:func:`orientation_trimmed_zoomout`); the lowest energy is kept
+        (a polished map when its energy is not higher than the unpolished one's).
 
     Returns
     -------
@@ -429,11 +434,14 @@ def choose_orientation(
         if e < best.energy - cfg.margin:
             best = OrientationChoice(refined, label, e, o, best.energies)
     if polish_fn is not None:
-        polished = np.asarray(polish_fn(best.p2p), dtype=np.int64)
-        e, o = energy(polished)
-        best.energies[best.label + "+polish"] = e
-        if e <= best.energy:
-            best = OrientationChoice(polished, best.label + "+polish", e, o, best.energies)
+        unpolished = best
+        for k0 in cfg.polish_k0:
+            polished = np.asarray(polish_fn(unpolished.p2p, int(k0)), dtype=np.int64)
+            e, o = energy(polished)
+            label = f"{unpolished.label}+polish({int(k0)})"
+            best.energies[label] = e
+            if e <= best.energy:
+                best = OrientationChoice(polished, label, e, o, best.energies)
     log.debug(
         "orientation: %s kept (energy %.4f, orientation %.2f; candidates %s)",
         best.label,
@@ -513,7 +521,7 @@ def orient_part(
             evals_part=state.evals_parts[i],
         ).p2p
 
-    def polish_fn(m: NDArray) -> NDArray:
+    def polish_fn(m: NDArray, k0: int) -> NDArray:
         return orientation_trimmed_zoomout(
             part,
             full,
@@ -524,6 +532,7 @@ def orient_part(
             mask,
             cfg,
             cancel,
+            k0,
         )
 
     cfg = cfg or OrientationConfig()

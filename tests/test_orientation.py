@@ -13,6 +13,8 @@ from spfc_core import Shape
 from spfc_core.config import RefineConfig
 from spfc_core.descriptors import shot, shot_radius, wks, wks_energies
 from spfc_core.orientation import (
+    OrientationConfig,
+    choose_orientation,
     face_orientations,
     orientation_commutativity,
     orientation_operator,
@@ -142,3 +144,28 @@ def test_without_descriptors_the_map_is_unchanged(problem):
     a = refine(state, RefineConfig(method="zoomout", orientation=True))[0]
     b = refine(state, RefineConfig(method="zoomout", orientation=False))[0]
     np.testing.assert_array_equal(a, b)
+
+
+def test_polish_restarts_from_every_first_size_and_keeps_the_lowest_energy(problem):
+    """Where a polish restart ends depends on its first size; each size of
+    ``polish_k0`` is tried and the lowest energy kept (the demo's torso: k0 = 16 left a
+    reversed patch that k0 = 12 carried back)."""
+    full, part, gt, mirror = problem
+    G, F = shot_descriptors()
+    rng = np.random.default_rng(0)
+    start = np.where(rng.random(part.n_vertices) < 0.3, mirror, gt)  # a partly reversed map
+    calls = []
+
+    def polish(m, k0):
+        calls.append(k0)
+        return gt.copy() if k0 == 10 else start.copy()  # only one first size repairs it
+
+    cfg = OrientationConfig(n_refined=0, polish_k0=(16, 12, 10, 8))
+    _, evecs_p = part.eigenpairs(40)
+    choice = choose_orientation(
+        part, full, start, evecs_p, F, G, np.ones(full.n_vertices, bool), lambda m: m, cfg, polish
+    )
+    assert calls == [16, 12, 10, 8]
+    assert choice.label == "refined+polish(10)"
+    np.testing.assert_array_equal(choice.p2p, gt)
+    assert choice.energy < choice.energies["refined"]
