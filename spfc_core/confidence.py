@@ -23,6 +23,14 @@ suspicious):
 ``continuity``
     Area distortion seen from the edges: the share of the part's edges whose endpoints land
     close together on the full shape (a noisy or torn map has long jumps).
+``isometry``
+    Global distortion against the other parts (:func:`geodesic_distortion`): how much more
+    this part's map bends geodesic distances than the least distorted part of the same match
+    (``raw = d_i − min_j d_j``). A smooth, orientation-preserving map into a wrong region, or
+    with a limb on the wrong limb, passes the local signals but bends the part's distances.
+    The level of a correct map depends on the shapes (their poses and meshes), which the best
+    part of the same match measures; with a single part there is no reference and the signal
+    is left out.
 
 ``confidence = Π_j s_j^{w_j}`` with weights summing to 1 (a weighted geometric mean), so one
 low signal lowers it. The scales that turn signals into scores and the threshold
@@ -46,12 +54,13 @@ FLAG_THRESHOLD = 0.6
 
 #: Weights of the signals in the geometric mean (they sum to 1).
 WEIGHTS: dict[str, float] = {
-    "descriptor": 0.3,
-    "spectral": 0.25,
-    "coverage": 0.15,
-    "orientation": 0.1,
-    "neighbours": 0.1,
-    "continuity": 0.1,
+    "descriptor": 0.3 / 1.4,
+    "spectral": 0.25 / 1.4,
+    "coverage": 0.15 / 1.4,
+    "orientation": 0.1 / 1.4,
+    "neighbours": 0.1 / 1.4,
+    "continuity": 0.1 / 1.4,
+    "isometry": 0.4 / 1.4,
 }
 
 
@@ -70,6 +79,8 @@ class ConfidenceScales:
         On the orientation score in [−1, 1].
     neighbours_good, neighbours_bad : float
     continuity_good, continuity_bad : float
+    isometry_good, isometry_bad : float
+        Excess geodesic distortion over the match's least distorted part (lower is better).
     jump : float
         An edge "jumps" when its endpoints' images are further apart than ``jump`` times
         the mean edge length of the full shape plus the edge's own length.
@@ -88,6 +99,8 @@ class ConfidenceScales:
     neighbours_bad: float = 0.5
     continuity_good: float = 0.98
     continuity_bad: float = 0.8
+    isometry_good: float = 0.05
+    isometry_bad: float = 0.1
     jump: float = 4.0
     floor: float = 0.02
 
@@ -168,6 +181,40 @@ def edge_continuity(part: Shape, full: Shape, p2p: NDArray, jump: float) -> floa
     img = np.linalg.norm(full.vertices[p2p[e[:, 0]]] - full.vertices[p2p[e[:, 1]]], axis=1)
     ok = img <= length + jump * mean_edge
     return float(np.sum(length * ok) / max(float(length.sum()), 1e-300))
+
+
+def geodesic_distortion(part: Shape, full: Shape, p2p: NDArray, n_sources: int = 24) -> float:
+    """Mean of ``min(|d_full(T(x), T(y)) − d_part(x, y)| / d_part(x, y), 1)`` over pairs of
+    farthest-point samples ``x, y`` of the part (edge-graph Dijkstra distances).
+
+    Parameters
+    ----------
+    part, full : Shape
+        Meshes (a point cloud has no edge graph: ``nan``).
+    p2p : (n_part,) int64 ndarray
+    n_sources : int
+        Samples (``n_sources (n_sources − 1) / 2`` pairs).
+
+    Returns
+    -------
+    float
+        0 for an isometry; ``nan`` when it cannot be measured.
+    """
+    from .localization import farthest_point_sampling
+    from .placement import edge_graph, graph_geodesics
+
+    if len(part.faces) == 0 or len(full.faces) == 0 or part.n_vertices < 3:
+        return float("nan")
+    src = farthest_point_sampling(part.vertices, min(int(n_sources), part.n_vertices))
+    d_part = graph_geodesics(edge_graph(part), src)[:, src]
+    img = np.asarray(p2p, dtype=np.int64)[src]
+    d_full = graph_geodesics(edge_graph(full), img)[:, img]
+    iu = np.triu_indices(len(src), 1)
+    a, b = d_part[iu], d_full[iu]
+    ok = np.isfinite(a) & (a > 0)
+    if not ok.any():
+        return float("nan")
+    return float(np.mean(np.minimum(np.abs(b[ok] - a[ok]) / a[ok], 1.0)))
 
 
 def confidence_signals(
@@ -257,14 +304,32 @@ def part_confidences(
 ) -> list[tuple[float, dict[str, float]]]:
     """Confidence and signal scores of every part.
 
+    The ``isometry`` signal compares the parts' geodesic distortions with each other, so it
+    is computed here for all parts at once (with two parts or more).
+
+    Parameters
+    ----------
+    state : SolverState
+    maps : list of (n_i,) int64 ndarray
+        Every part's final map.
+    scales : ConfidenceScales, optional
+
     Returns
     -------
     list of (float, dict of str to float)
         ``(confidence, scores)`` per part; ``confidence`` in [0, 1].
     """
+    sc = scales or ConfidenceScales()
+    distortion = np.array(
+        [geodesic_distortion(state.parts[i], state.full, p2p) for i, p2p in enumerate(maps)]
+    )
+    finite = distortion[np.isfinite(distortion)]
     out = []
     for i, p2p in enumerate(maps):
         raw, scores = confidence_signals(state, i, p2p, scales)
+        if finite.size >= 2 and np.isfinite(distortion[i]):
+            raw["isometry"] = float(distortion[i] - finite.min())
+            scores["isometry"] = _ramp(raw["isometry"], sc.isometry_good, sc.isometry_bad, sc.floor)
         conf = combine(scores)
         log.debug("part %d confidence %.3f; raw %s", i + 1, conf, raw)
         out.append((conf, scores))
@@ -284,6 +349,7 @@ __all__ = [
     "confidence_signals",
     "descriptor_ratio",
     "edge_continuity",
+    "geodesic_distortion",
     "image_coverage",
     "own_region_share",
     "part_confidences",

@@ -6,9 +6,16 @@ import numpy as np
 import pytest
 
 import spfc_core.solver as solver_module
-from spfc_core.confidence import FLAG_THRESHOLD, combine, part_confidences, weakest_signal
+from spfc_core.confidence import (
+    FLAG_THRESHOLD,
+    combine,
+    geodesic_distortion,
+    part_confidences,
+    weakest_signal,
+)
 from spfc_core.config import MatchConfig
 from spfc_core.pipeline import match
+from spfc_core.pointcloud import as_point_cloud
 from tests.test_orientation import map_error, mirror_symmetric_shape
 
 
@@ -87,3 +94,52 @@ def test_part_confidences_without_descriptors(results):
     state.descriptors = None
     ((conf, sig),) = part_confidences(state, [gt])
     assert "descriptor" not in sig and 0.0 <= conf <= 1.0
+
+
+def test_geodesic_distortion_separates_a_wrong_region():
+    """A map onto another region of another shape bends the part's geodesic distances (the
+    ``isometry`` signal); the identity map of a cut piece hardly does."""
+    full, part = asymmetric_problem()
+    v = full.vertices
+    gt = np.flatnonzero((v[:, 0] > 0.0) & (v[:, 1] > -0.1))
+    moved = full.vertices[gt] * np.array([-0.65, 1.0, 1.0])  # onto the narrower back half
+    d = np.linalg.norm(v[None, :, :] - moved[:, None, :], axis=2)
+    wrong = np.argmin(d, axis=1).astype(np.int64)
+    assert geodesic_distortion(part, full, gt) < 0.05
+    assert geodesic_distortion(part, full, wrong) > 0.15
+    assert np.isnan(geodesic_distortion(part, as_point_cloud(full), gt))
+
+
+def two_part_state(full, part, gt):
+    """A hand-built state with ``part`` twice (both localised on its true region)."""
+    from spfc_core.solver import SolverState
+
+    k = 30
+    evals_f, evecs_f = full.eigenpairs(k)
+    evals_p, evecs_p = part.eigenpairs(k)
+    region = np.zeros(full.n_vertices)
+    region[gt] = 1.0
+    r = int(np.sum(evals_p < evals_f[-1]))
+    state = SolverState(
+        full, [part, part], 1.0, evals_f, evecs_f, [evals_p] * 2, [evecs_p] * 2, [r, r]
+    )
+    state.etas = np.vstack([1.0 - region, region * 0.5, region * 0.5])
+    state.descriptors = None
+    return state
+
+
+def test_isometry_signal_compares_the_parts_distortions():
+    """The part whose map bends its distances more than the other part's gets a low
+    ``isometry`` score and a lower confidence; a single part has no reference (left out)."""
+    full, part = asymmetric_problem()
+    v = full.vertices
+    gt = np.flatnonzero((v[:, 0] > 0.0) & (v[:, 1] > -0.1))
+    moved = full.vertices[gt] * np.array([-0.65, 1.0, 1.0])
+    wrong = np.argmin(np.linalg.norm(v[None] - moved[:, None], axis=2), axis=1).astype(np.int64)
+    state = two_part_state(full, part, gt)
+    (c_good, s_good), (c_bad, s_bad) = part_confidences(state, [gt, wrong])
+    assert s_good["isometry"] == pytest.approx(1.0)
+    assert s_bad["isometry"] < 0.1
+    assert c_bad < c_good
+    ((_, single),) = part_confidences(two_part_state(full, part, gt), [gt])
+    assert "isometry" not in single

@@ -37,6 +37,7 @@ SIGNAL_SENTENCES = {
     "orientation": "the map is mirrored or partly reversed",
     "neighbours": "the part maps into a neighbour's region or the null segment",
     "continuity": "the map tears (neighbouring vertices land far apart)",
+    "isometry": "the map bends the part's geodesic distances (a wrong region, or folded)",
 }
 """What a low score of each confidence signal means, for the warning's tooltip."""
 
