@@ -54,13 +54,13 @@ FLAG_THRESHOLD = 0.6
 
 #: Weights of the signals in the geometric mean (they sum to 1).
 WEIGHTS: dict[str, float] = {
-    "descriptor": 0.3 / 1.4,
-    "spectral": 0.25 / 1.4,
-    "coverage": 0.15 / 1.4,
-    "orientation": 0.1 / 1.4,
-    "neighbours": 0.1 / 1.4,
-    "continuity": 0.1 / 1.4,
-    "isometry": 0.4 / 1.4,
+    "descriptor": 0.3 / 1.3,
+    "spectral": 0.25 / 1.3,
+    "coverage": 0.15 / 1.3,
+    "orientation": 0.1 / 1.3,
+    "neighbours": 0.1 / 1.3,
+    "continuity": 0.1 / 1.3,
+    "isometry": 0.3 / 1.3,
 }
 
 
@@ -100,7 +100,7 @@ class ConfidenceScales:
     continuity_good: float = 0.98
     continuity_bad: float = 0.8
     isometry_good: float = 0.05
-    isometry_bad: float = 0.1
+    isometry_bad: float = 0.15
     jump: float = 4.0
     floor: float = 0.02
 

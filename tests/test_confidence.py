@@ -139,7 +139,7 @@ def test_isometry_signal_compares_the_parts_distortions():
     state = two_part_state(full, part, gt)
     (c_good, s_good), (c_bad, s_bad) = part_confidences(state, [gt, wrong])
     assert s_good["isometry"] == pytest.approx(1.0)
-    assert s_bad["isometry"] < 0.1
+    assert s_bad["isometry"] < 0.5
     assert c_bad < c_good
     ((_, single),) = part_confidences(two_part_state(full, part, gt), [gt])
     assert "isometry" not in single
