@@ -32,9 +32,15 @@ suspicious):
     part of the same match measures; with a single part there is no reference and the signal
     is left out.
 
-``confidence = Π_j s_j^{w_j}`` with weights summing to 1 (a weighted geometric mean), so one
-low signal lowers it. The scales that turn signals into scores and the threshold
-:data:`FLAG_THRESHOLD` were chosen on development data only (BENCHMARKS.md, confidence).
+``confidence = Π_j s_j^{w_j}`` with weights summing to 1 over the signals present (a weighted
+geometric mean), so one low signal lowers it. The scales that turn signals into scores and the
+threshold :data:`FLAG_THRESHOLD` were chosen on development data only (BENCHMARKS.md,
+confidence).
+
+How to read it: a part below :data:`FLAG_THRESHOLD` is flagged ("check this part") and its
+lowest score (:func:`weakest_signal`) names what looked wrong. A high confidence is no proof:
+a piece of which one limb lands on another limb, with consistent descriptors there, can still
+score above the threshold.
 """
 
 from __future__ import annotations
