@@ -408,10 +408,10 @@ class Shape:
 
     @_ReadOnlyCachedProperty
     def _edge_face_counts(self) -> tuple[IntArray, IntArray]:
-        if self.is_point_cloud:  # the symmetrised k-NN graph; no boundary or non-manifold edges
-            from .pointcloud import knn_edges
+        if self.is_point_cloud:  # k-NN graph, bridged; no boundary or non-manifold edges
+            from .pointcloud import cloud_edges
 
-            edges = knn_edges(self.vertices)
+            edges = cloud_edges(self.vertices, self.stiffness)
             return edges, np.full(len(edges), 2, dtype=np.int64)
         f = self.faces
         e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])

@@ -17,7 +17,10 @@ A point cloud is a :class:`~spfc_core.mesh.Shape` with no faces (``faces`` of sh
   david piece 1), and a flipped normal field gives other SHOT descriptors. So the solver gives
   a part cloud with estimated normals the sign whose descriptors agree with the full shape's
   (:func:`part_shot_oriented`).
-* **Adjacency**: the symmetrised k-NN graph (:data:`GRAPH_NEIGHBORS` neighbours).
+* **Adjacency**: the symmetrised k-NN graph (:data:`GRAPH_NEIGHBORS` neighbours), with its
+  components bridged where the robust Laplacian couples them (:func:`cloud_edges`): an
+  anisotropic sampling can split a k-NN graph into pieces (a dense ear or eye) that are one
+  surface; a cloud's components are those of its operator.
 * **Boundary**: a point is on the boundary when the largest angular gap between its neighbours,
   projected to its tangent plane, exceeds :data:`BOUNDARY_GAP` (see :func:`detect_boundary`).
   A part needs a boundary for its Dirichlet spectrum.
@@ -406,6 +409,72 @@ def knn_edges(points: NDArray, k: int = GRAPH_NEIGHBORS) -> IntArray:
     e = np.sort(np.stack([a, b], axis=1), axis=1)
     e = e[e[:, 0] != e[:, 1]]
     keys = np.unique(e[:, 0] * np.int64(n) + e[:, 1])
+    return np.stack([keys // n, keys % n], axis=1)
+
+
+def bridge_components(points: NDArray, edges: IntArray, coupling: sp.spmatrix) -> IntArray:
+    """Edges that join the components of a graph where a coupling matrix links them.
+
+    The shortest coupled pair between two components is added first, and so on (Kruskal on
+    the components): the fewest and shortest bridges that make every set of components joined
+    by ``coupling`` one component. Components that ``coupling`` does not link stay apart.
+
+    Parameters
+    ----------
+    points : (n, 3) ndarray
+    edges : (e, 2) int ndarray
+        The graph (undirected).
+    coupling : (n, n) sparse matrix
+        Nonzero off-diagonal entries are the candidate bridges (the robust Laplacian).
+
+    Returns
+    -------
+    (b, 2) int64 ndarray
+        Bridges, sorted pairs; empty when the graph is connected.
+    """
+    from scipy.sparse.csgraph import connected_components
+
+    n = len(points)
+    graph = sp.coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(n, n))
+    n_comp, lab = connected_components(graph, directed=False)
+    if n_comp == 1:
+        return np.zeros((0, 2), dtype=np.int64)
+    c = sp.coo_matrix(coupling)
+    cross = (c.data != 0) & (lab[c.row] != lab[c.col])
+    pairs = np.unique(np.sort(np.stack([c.row[cross], c.col[cross]], axis=1), axis=1), axis=0)
+    length = np.linalg.norm(points[pairs[:, 0]] - points[pairs[:, 1]], axis=1)
+    parent = np.arange(n_comp)
+
+    def root(a: int) -> int:
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        return a
+
+    bridges = []
+    for i in np.argsort(length, kind="stable"):
+        ra, rb = root(lab[pairs[i, 0]]), root(lab[pairs[i, 1]])
+        if ra != rb:
+            parent[ra] = rb
+            bridges.append(pairs[i])
+    return np.asarray(bridges, dtype=np.int64).reshape(-1, 2)
+
+
+def cloud_edges(points: NDArray, coupling: sp.spmatrix, k: int = GRAPH_NEIGHBORS) -> IntArray:
+    """(e, 2) edges of a cloud: the symmetrised k-NN graph plus its :func:`bridge_components`.
+
+    An uneven sampling splits the k-NN graph of one surface into pieces (the SHREC'16 wolf's
+    eyes: 289 points each, 2-3 median spacings from the head); the robust Laplacian
+    (``coupling``) still links them, and its components are the cloud's components. A cloud
+    whose Laplacian is disconnected stays disconnected.
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    e = knn_edges(pts, k)
+    bridges = bridge_components(pts, e, coupling)
+    if len(bridges) == 0:
+        return e
+    n = np.int64(len(pts))
+    keys = np.unique(np.r_[e[:, 0] * n + e[:, 1], bridges[:, 0] * n + bridges[:, 1]])
     return np.stack([keys // n, keys % n], axis=1)
 
 

@@ -16,7 +16,7 @@ from spfc_core import load_mesh
 from spfc_core import pointcloud as pc
 from spfc_core.config import MatchConfig
 from spfc_core.datasets import GroundTruth, make_multipart
-from spfc_core.errors import MeshError, MeshWarning
+from spfc_core.errors import InputError, MeshError, MeshWarning
 from spfc_core.evaluate import GeodesicEvaluator, summarize_errors
 from spfc_core.export import (
     export_result,
@@ -26,7 +26,7 @@ from spfc_core.export import (
     write_segmentation_ply,
 )
 from spfc_core.mesh import Shape
-from spfc_core.pipeline import MatchResult, PartResult, fast_test_config, match
+from spfc_core.pipeline import MatchResult, PartResult, check_problem, fast_test_config, match
 from spfc_core.segmentation import MumfordShah
 
 from .meshgen import grid, icosphere
@@ -305,6 +305,56 @@ def test_sub_cloud_boundary_and_normals(sphere_points):
     b = sub.vertices[sub.boundary_vertices]
     assert len(b) > 0.8 * 2 * math.pi / math.sqrt(4 * math.pi / len(pts))  # the equator
     assert np.all(b[:, 2] < 0.15)
+
+
+def two_density_patch(gap: float, h: float = 0.05) -> np.ndarray:
+    """A curved strip: a coarse half (spacing h across, h/3 along) and a fine half (h/4),
+    ``gap * h`` apart. From 1.5 h up to about 3 h the 8-NN graph splits at the gap while the
+    robust Laplacian's 30-neighbour triangulations still span it (one surface, sampled
+    unevenly, like the SHREC'16 wolf's eyes); at 6 h the halves are two surfaces."""
+    u, v = np.meshgrid(np.arange(0, 0.5, h), np.arange(0, 1 + 1e-9, h / 3))
+    coarse = np.c_[u.ravel(), v.ravel()]
+    start = coarse[:, 0].max() + gap * h
+    u, v = np.meshgrid(np.arange(start, 1.0, h / 4), np.arange(0, 1 + 1e-9, h / 4))
+    uv = np.r_[coarse, np.c_[u.ravel(), v.ravel()]]
+    return np.c_[uv, 0.1 * np.sin(2 * uv[:, 0])]
+
+
+def knn_components(points: np.ndarray) -> int:
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    e, n = pc.knn_edges(points), len(points)
+    graph = coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
+    return connected_components(graph, directed=False)[0]
+
+
+def test_unevenly_sampled_surface_is_one_component():
+    pts = two_density_patch(gap=2.0)
+    assert knn_components(pts) == 2  # the k-NN graph alone falls apart
+    cloud = pc.point_cloud_shape(pts)
+    assert cloud.n_components == 1
+    added = {tuple(e) for e in cloud.edges} - {tuple(e) for e in pc.knn_edges(pts)}
+    assert len(added) == 1  # one bridge, across the gap
+    (a, b) = next(iter(added))
+    assert (pts[a, 0] < 0.5) != (pts[b, 0] < 0.5)
+
+
+def test_separate_surfaces_stay_separate_components():
+    cloud = pc.point_cloud_shape(two_density_patch(gap=6.0))
+    assert cloud.n_components == 2
+    np.testing.assert_array_equal(
+        np.sort(cloud.edges, axis=0), np.sort(pc.knn_edges(cloud.vertices), axis=0)
+    )
+
+
+def test_a_cloud_part_with_a_separate_closed_piece_is_refused_naming_the_file(sphere_points):
+    pts, _ = sphere_points
+    patch, _ = jittered_patch()
+    part = pc.point_cloud_shape(np.r_[0.3 * pts + [5.0, 0.0, 0.0], patch], source="part.xyz")
+    full = pc.point_cloud_shape(pts, source="full.xyz")
+    with pytest.raises(InputError, match=r"^part\.xyz: 1 of the 2 connected components"):
+        check_problem(full, [part])
 
 
 # ---- operators, geodesics ----------------------------------------------------------------
