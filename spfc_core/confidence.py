@@ -197,7 +197,7 @@ def confidence_signals(
         spectrum of the part) are left out.
     """
     from .hamiltonian import region_spectral_mismatch
-    from .orientation import orientation_score, state_normal_sign
+    from .orientation import orientation_score
 
     sc = scales or ConfidenceScales()
     full, part = state.full, state.parts[i]
@@ -230,9 +230,7 @@ def confidence_signals(
         )
     raw["coverage"] = image_coverage(full, p2p, region) if region.any() else 0.0
     scores["coverage"] = _ramp(raw["coverage"], sc.coverage_good, sc.coverage_bad, sc.floor)
-    raw["orientation"] = orientation_score(
-        part, full, p2p, state.evecs_parts[i], normal_sign=state_normal_sign(state, i)
-    )
+    raw["orientation"] = orientation_score(part, full, p2p, state.evecs_parts[i])
     scores["orientation"] = _ramp(
         raw["orientation"], sc.orientation_good, sc.orientation_bad, sc.floor
     )

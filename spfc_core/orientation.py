@@ -21,9 +21,6 @@ What is here
   and its symmetric candidates by :func:`candidate_energy` (descriptor residual plus the
   orientation penalty), refine the best challengers with ZoomOut, keep the lowest energy.
 
-Point clouds have no faces: their tangent-plane fans (:func:`orientation_triangles`) take
-the faces' place, wound by the normals (a part cloud's by the sign its SHOT used).
-
 All maps are ``(n_part,)`` int64 arrays of full-shape vertex indices (no ``-1``). The meshes'
 faces must be consistently oriented and a part's orientation must agree with the full shape's
 (true for meshes cut from, or sampled like, the same kind of surface); a part with flipped
@@ -122,41 +119,8 @@ def _check_map(p2p: NDArray, part: Shape, full: Shape) -> NDArray[np.int64]:
     return p2p.astype(np.int64, copy=False)
 
 
-def orientation_triangles(
-    shape: Shape, normal_sign: float = 1.0
-) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
-    """The oriented triangles and their areas whose images :func:`face_orientations` checks.
-
-    A mesh's faces; a point cloud's tangent-plane fans
-    (:func:`spfc_core.pointcloud.tangent_fans`), wound by its normals times ``normal_sign``
-    (the sign its descriptors used, ``SolverState.normal_signs``).
-
-    Returns
-    -------
-    faces : (t, 3) int64 ndarray
-    areas : (t,) ndarray
-    """
-    if not shape.is_point_cloud:
-        return shape.faces, shape.face_areas
-    from .pointcloud import tangent_fans
-
-    faces, areas = tangent_fans(shape.vertices, shape.vertex_normals)
-    return (faces if normal_sign >= 0 else faces[:, [0, 2, 1]]), areas
-
-
-def state_normal_sign(state, i: int) -> float:
-    """Part ``i``'s normal sign in a solver state (+1 where the state has none)."""
-    signs = getattr(state, "normal_signs", None) or []
-    return float(signs[i]) if i < len(signs) else 1.0
-
-
 def face_orientations(
-    part: Shape,
-    full: Shape,
-    p2p: NDArray,
-    evecs_part: NDArray,
-    lowpass_k: int = 30,
-    normal_sign: float = 1.0,
+    part: Shape, full: Shape, p2p: NDArray, evecs_part: NDArray, lowpass_k: int = 30
 ) -> NDArray[np.float64]:
     """Signed orientation of every part triangle's image.
 
@@ -171,13 +135,10 @@ def face_orientations(
     evecs_part : (n_part, >= 1) ndarray
         Mass-orthonormal part eigenvectors.
     lowpass_k : int
-    normal_sign : float
-        Winding of a part cloud's triangles (:func:`orientation_triangles`).
 
     Returns
     -------
-    (t,) float64 ndarray
-        Per triangle of :func:`orientation_triangles` (a mesh: per face):
+    (n_faces_part,) float64 ndarray
         +1 where the image keeps the triangle's orientation, −1 where it reverses it, 0 for
         degenerate images.
     """
@@ -185,27 +146,22 @@ def face_orientations(
     k = int(min(max(lowpass_k, 1), evecs_part.shape[1]))
     basis = np.asarray(evecs_part[:, :k], dtype=np.float64)
     image = basis @ (basis.T @ (part.mass[:, None] * full.vertices[p2p]))
-    f, _ = orientation_triangles(part, normal_sign)
+    f = part.faces
     normal_img = np.cross(image[f[:, 1]] - image[f[:, 0]], image[f[:, 2]] - image[f[:, 0]])
     normal_tgt = full.vertex_normals[p2p[f]].sum(axis=1)
     return np.sign(np.einsum("ij,ij->i", normal_img, normal_tgt))
 
 
 def orientation_score(
-    part: Shape,
-    full: Shape,
-    p2p: NDArray,
-    evecs_part: NDArray,
-    lowpass_k: int = 30,
-    normal_sign: float = 1.0,
+    part: Shape, full: Shape, p2p: NDArray, evecs_part: NDArray, lowpass_k: int = 30
 ) -> float:
     """Area-weighted mean of :func:`face_orientations`, in [−1, 1].
 
     Correct maps measured 0.92–1.0 on the demo and SHREC'16; a mirror map is near −1, a map
     whose one half is reversed near 0.
     """
-    s = face_orientations(part, full, p2p, evecs_part, lowpass_k, normal_sign)
-    w = orientation_triangles(part, normal_sign)[1]
+    s = face_orientations(part, full, p2p, evecs_part, lowpass_k)
+    w = part.face_areas
     return float(np.sum(w * s) / max(float(w.sum()), 1e-300))
 
 
@@ -292,22 +248,16 @@ def orientation_commutativity(C: NDArray, op_part: NDArray, op_full: NDArray) ->
 
 
 def consistent_vertices(
-    part: Shape,
-    full: Shape,
-    p2p: NDArray,
-    evecs_part: NDArray,
-    cfg: OrientationConfig,
-    normal_sign: float = 1.0,
+    part: Shape, full: Shape, p2p: NDArray, evecs_part: NDArray, cfg: OrientationConfig
 ) -> NDArray[np.int64]:
     """Part vertices whose incident faces' images keep their orientation (area-weighted mean
     of :func:`face_orientations` above ``cfg.good_level``)."""
-    faces, areas = orientation_triangles(part, normal_sign)
-    fo = face_orientations(part, full, p2p, evecs_part, cfg.lowpass_k, normal_sign) * areas
+    fo = face_orientations(part, full, p2p, evecs_part, cfg.lowpass_k) * part.face_areas
     acc = np.zeros(part.n_vertices)
     wsum = np.zeros(part.n_vertices)
     for a in range(3):
-        np.add.at(acc, faces[:, a], fo)
-        np.add.at(wsum, faces[:, a], areas)
+        np.add.at(acc, part.faces[:, a], fo)
+        np.add.at(wsum, part.faces[:, a], part.face_areas)
     return np.flatnonzero(acc > cfg.good_level * np.maximum(wsum, 1e-300))
 
 
@@ -321,7 +271,6 @@ def orientation_trimmed_zoomout(
     mask: NDArray | None,
     cfg: OrientationConfig | None = None,
     cancel: Callable[[], bool] | None = None,
-    normal_sign: float = 1.0,
 ) -> NDArray[np.int64]:
     """ZoomOut restarted from ``p2p`` whose functional maps are fitted only on the vertices
     where the current map keeps the orientation (:func:`consistent_vertices`).
@@ -350,7 +299,7 @@ def orientation_trimmed_zoomout(
     for kp, kf in sizes:
         if cancel is not None and cancel():
             raise Cancelled("orientation refinement cancelled")
-        rows = consistent_vertices(part, full, current, evecs_part, cfg, normal_sign)
+        rows = consistent_vertices(part, full, current, evecs_part, cfg)
         if rows.size < 2 * kp:
             break  # too little of the map is consistent to fit a map on it
         C = fit_C(evecs_part[:, :kp], part.mass, evecs_full[:, :kf], current[rows], rows=rows)
@@ -428,7 +377,6 @@ def choose_orientation(
     refine_fn: Callable[[NDArray], NDArray],
     cfg: OrientationConfig | None = None,
     polish_fn: Callable[[NDArray], NDArray] | None = None,
-    normal_sign: float = 1.0,
 ) -> OrientationChoice:
     """Multi-hypothesis step: keep the refined map or a refined symmetric candidate.
 
@@ -449,8 +397,6 @@ def choose_orientation(
     polish_fn : callable, optional
         ``polish_fn(p2p) -> p2p`` run on the kept map (:func:`orientation_trimmed_zoomout`);
         its result is kept when its energy is not higher.
-    normal_sign : float
-        See :func:`orientation_triangles`.
 
     Returns
     -------
@@ -460,7 +406,7 @@ def choose_orientation(
     p2p = _check_map(p2p, part, full)
 
     def energy(m: NDArray) -> tuple[float, float]:
-        o = orientation_score(part, full, m, evecs_part, cfg.lowpass_k, normal_sign)
+        o = orientation_score(part, full, m, evecs_part, cfg.lowpass_k)
         d = descriptor_residual(desc_part, desc_full, m, part.mass)
         return candidate_energy(d, o, cfg.orientation_weight), o
 
@@ -508,8 +454,7 @@ def map_energy(state, i: int, p2p: NDArray, cfg: OrientationConfig | None = None
     desc_full, desc_parts = descriptors
     part = state.parts[i]
     m = _check_map(p2p, part, state.full)
-    sign = state_normal_sign(state, i)
-    o = orientation_score(part, state.full, m, state.evecs_parts[i], cfg.lowpass_k, sign)
+    o = orientation_score(part, state.full, m, state.evecs_parts[i], cfg.lowpass_k)
     d = descriptor_residual(desc_parts[i], desc_full, m, part.mass)
     return candidate_energy(d, o, cfg.orientation_weight)
 
@@ -579,7 +524,6 @@ def orient_part(
             mask,
             cfg,
             cancel,
-            state_normal_sign(state, i),
         )
 
     cfg = cfg or OrientationConfig()
@@ -594,7 +538,6 @@ def orient_part(
         refine_fn,
         cfg,
         polish_fn if cfg.polish else None,
-        state_normal_sign(state, i),
     )
     return choice.p2p
 
@@ -607,8 +550,6 @@ __all__ = [
     "consistent_vertices",
     "descriptor_residual",
     "face_orientations",
-    "orientation_triangles",
-    "state_normal_sign",
     "map_energy",
     "orient_part",
     "orientation_commutativity",

@@ -16,10 +16,7 @@ A point cloud is a :class:`~spfc_core.mesh.Shape` with no faces (``faces`` of sh
   as a whole (2 of the 24 pieces of the SHREC'16 dev m = 3 problems on shape_1: cat piece 3,
   david piece 1), and a flipped normal field gives other SHOT descriptors. So the solver gives
   a part cloud with estimated normals the sign whose descriptors agree with the full shape's
-  (:func:`oriented_part_shot`).
-* **Orientation of maps**: every point's fan of tangent-plane triangles over its neighbours
-  (:func:`tangent_fans`) stands in for the faces, so a mirrored map is told apart on a cloud
-  as on a mesh.
+  (:func:`part_shot_oriented`).
 * **Adjacency**: the symmetrised k-NN graph (:data:`GRAPH_NEIGHBORS` neighbours), with its
   components bridged where the robust Laplacian couples them (:func:`cloud_edges`): an
   anisotropic sampling can split a k-NN graph into pieces (a dense ear or eye) that are one
@@ -70,9 +67,6 @@ LAPLACIAN_NEIGHBORS = 30
 #: Part points whose descriptors are compared with the full shape's to choose the sign of the
 #: part's estimated normals (:func:`part_shot_oriented`).
 SIGN_SAMPLE = 500
-#: Neighbours of the tangent-plane fans that stand in for a cloud's triangles where the
-#: orientation of a map is measured (:func:`tangent_fans`).
-FAN_NEIGHBORS = 8
 #: Fewest points a cloud may have.
 MIN_POINTS = 16
 
@@ -577,7 +571,7 @@ def descriptor_agreement(part_descr: NDArray, full_descr: NDArray) -> float:
     return float(best.mean())
 
 
-def oriented_part_shot(part, full_descr: NDArray, **shot_kwargs) -> tuple[FloatArray, float]:
+def part_shot_oriented(part, full_descr: NDArray, **shot_kwargs) -> FloatArray:
     """SHOT descriptors of a part, with the sign of its normals resolved against the full shape.
 
     A part cloud's estimated normals are consistent but their global sign is a guess (the
@@ -596,41 +590,22 @@ def oriented_part_shot(part, full_descr: NDArray, **shot_kwargs) -> tuple[FloatA
 
     Returns
     -------
-    descr : (n_part, d) ndarray
-    sign : float
-        +1 or -1: the factor the descriptors applied to ``part.vertex_normals`` (the
-        orientation of the part's :func:`tangent_fans` must follow it).
+    (n_part, d) ndarray
     """
     from .descriptors import shot
 
     if not part.is_point_cloud or part.point_normals is not None:
-        return shot(part, **shot_kwargs), 1.0
+        return shot(part, **shot_kwargs)
     normals = np.asarray(part.vertex_normals)
     sample = np.unique(np.linspace(0, part.n_vertices - 1, SIGN_SAMPLE).astype(np.int64))
-    best, best_sign, best_score = None, 1.0, -np.inf
+    best, best_score = None, -np.inf
     for sign in (1.0, -1.0):
         descr = shot(part, normals=sign * normals, **shot_kwargs)
         score = descriptor_agreement(descr[sample], full_descr)
         log.debug("%s: normals x %+g, descriptor agreement %.4f", part.source, sign, score)
         if score > best_score:
-            best, best_sign, best_score = descr, sign, score
-    return best, best_sign
-
-
-def part_shot_oriented(part, full_descr: NDArray, **shot_kwargs) -> FloatArray:
-    """The descriptors of :func:`oriented_part_shot` alone."""
-    return oriented_part_shot(part, full_descr, **shot_kwargs)[0]
-
-
-def _tangent_angles(points: FloatArray, normals: FloatArray, idx: IntArray) -> FloatArray:
-    """(n, k) angle of every neighbour ``idx`` around its point in the point's tangent plane,
-    counter-clockwise seen from the normal's side (basis ``u, v`` with ``u × v = n``)."""
-    helper = np.where(np.abs(normals[:, [0]]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
-    u = np.cross(normals, helper)
-    u /= np.linalg.norm(u, axis=1, keepdims=True)
-    v = np.cross(normals, u)
-    d = points[idx] - points[:, None, :]
-    return np.arctan2(np.einsum("nkj,nj->nk", d, v), np.einsum("nkj,nj->nk", d, u))
+            best, best_score = descr, score
+    return best
 
 
 def largest_angular_gap(
@@ -645,49 +620,15 @@ def largest_angular_gap(
     pts = np.asarray(points, dtype=np.float64)
     nrm = np.asarray(normals, dtype=np.float64)
     idx, _ = knn(pts, k)
-    ang = np.sort(_tangent_angles(pts, nrm, idx), axis=1)
+    # Tangent basis (u, v) orthogonal to each normal.
+    helper = np.where(np.abs(nrm[:, [0]]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+    u = np.cross(nrm, helper)
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    v = np.cross(nrm, u)
+    d = pts[idx] - pts[:, None, :]
+    ang = np.sort(np.arctan2(np.einsum("nkj,nj->nk", d, v), np.einsum("nkj,nj->nk", d, u)), 1)
     gaps = np.diff(np.c_[ang, ang[:, :1] + 2.0 * math.pi], axis=1)
     return gaps.max(axis=1)
-
-
-def tangent_fans(
-    points: NDArray, normals: NDArray, k: int = FAN_NEIGHBORS
-) -> tuple[IntArray, FloatArray]:
-    """Oriented triangles of a point cloud: every point's fan over its ``k`` nearest neighbours.
-
-    The neighbours are sorted by angle in the point's tangent plane and every two consecutive
-    ones make a triangle with the point, counter-clockwise seen from the normal (pairs more
-    than π apart, across a boundary, and degenerate triangles are skipped). The fans overlap;
-    they stand in for a mesh's faces where a map's orientation is measured
-    (:func:`spfc_core.orientation.face_orientations`), so their winding carries the normals'
-    orientation.
-
-    Parameters
-    ----------
-    points, normals : (n, 3) ndarray
-        Consistently oriented unit normals.
-
-    Returns
-    -------
-    faces : (t, 3) int64 ndarray
-    areas : (t,) ndarray
-    """
-    pts = np.asarray(points, dtype=np.float64)
-    nrm = np.asarray(normals, dtype=np.float64)
-    idx, _ = knn(pts, k)
-    ang = _tangent_angles(pts, nrm, idx)
-    order = np.argsort(ang, axis=1)
-    ring = np.take_along_axis(idx, order, axis=1)
-    ang = np.take_along_axis(ang, order, axis=1)
-    nxt = np.roll(ring, -1, axis=1)
-    step = np.diff(np.c_[ang, ang[:, :1] + 2.0 * math.pi], axis=1)
-    keep = step < math.pi
-    apex = np.broadcast_to(np.arange(len(pts))[:, None], ring.shape)
-    faces = np.stack([apex[keep], ring[keep], nxt[keep]], axis=1).astype(np.int64)
-    cr = np.cross(pts[faces[:, 1]] - pts[faces[:, 0]], pts[faces[:, 2]] - pts[faces[:, 0]])
-    areas = 0.5 * np.linalg.norm(cr, axis=1)
-    solid = areas > 1e-9 * float(np.median(areas))  # collinear neighbours make no triangle
-    return faces[solid], areas[solid]
 
 
 def detect_boundary(

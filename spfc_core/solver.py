@@ -93,10 +93,6 @@ class SolverState:
     descriptors : ((n, d) ndarray, list of (n_i, d) ndarray) or None
         The descriptors G of the full shape and F_i of the parts (orientation and confidence
         checks after the solver read them).
-    normal_signs : list of float
-        Per part, the sign the descriptors gave its ``vertex_normals`` (±1, see
-        :func:`spfc_core.pointcloud.oriented_part_shot`); the orientation checks follow it.
-        Empty: all +1.
     proposal_placements : list of Placement or None
         Every part's geodesically consistent placement (``SolverConfig.proposal_geodesic``;
         empty when off, ``None`` for a part without a usable placement).
@@ -126,7 +122,6 @@ class SolverState:
     proposal_scores: NDArray | None = None
     proposal_choice: list[tuple[int, float]] = field(default_factory=list)
     descriptors: tuple[NDArray, list[NDArray]] | None = None
-    normal_signs: list[float] = field(default_factory=list)
     proposal_placements: list = field(default_factory=list)
     pins: PinSet | None = None
 
@@ -149,15 +144,8 @@ def compute_descriptors(
     evals_full: NDArray,
     evecs_full: NDArray,
     eig_parts: list[tuple[NDArray, NDArray]],
-    normal_signs: list[float] | None = None,
 ) -> tuple[NDArray, list[NDArray]]:
     """Descriptors of the full shape and the parts (same radius / energies for all).
-
-    Parameters
-    ----------
-    normal_signs : list, optional
-        Receives, per part, the sign SHOT applied to its ``vertex_normals`` (±1; a part
-        cloud's estimated normals get the sign whose descriptors agree with the full shape's).
 
     Returns
     -------
@@ -165,17 +153,14 @@ def compute_descriptors(
     F : list of (n_i, d) ndarray
     """
     from . import descriptors as dsc
-    from .pointcloud import oriented_part_shot
+    from .pointcloud import part_shot_oriented
 
-    signs = normal_signs if normal_signs is not None else []
-    signs.clear()
     if cfg.kind == "shot":
         radius = dsc.shot_radius(full, cfg.shot_radius)
         kw = dict(radius=radius, n_bins=cfg.shot_bins, variant=cfg.shot_variant)
         g = dsc.shot(full, **kw)
-        oriented = [oriented_part_shot(p, g, **kw) for p in parts]
-        signs.extend(sign for _, sign in oriented)
-        return g, [descr for descr, _ in oriented]
+        # a part cloud's normal sign is chosen where its descriptors agree with the full's
+        return g, [part_shot_oriented(p, g, **kw) for p in parts]
     if cfg.kind == "wks":
         energies, sigma = dsc.wks_energies(evals_full, cfg.wks_energies)
         g = dsc.wks(evals_full, evecs_full, energies=energies, sigma=sigma)
@@ -692,9 +677,7 @@ def solve(
         [estimate_rank(e, evals_full) for e, _ in eig_parts],
     )
     reporter.emit("setup", message="descriptors")
-    G, F = compute_descriptors(
-        full_n, parts_n, cfg.descriptors, evals_full, evecs_full, eig_parts, state.normal_signs
-    )
+    G, F = compute_descriptors(full_n, parts_n, cfg.descriptors, evals_full, evecs_full, eig_parts)
     state.descriptors = (G, F)
     if pins:
         state.pins = pins

@@ -586,36 +586,3 @@ def test_part_cloud_normals_get_the_sign_whose_descriptors_agree_with_the_full_s
     given = Shape(part.vertices, part.faces, point_normals=part.vertex_normals)
     _, (F_given,) = compute_descriptors(full, [given], cfg, None, None, None)
     np.testing.assert_allclose(F_given, dsc.shot(given, **kw))
-    signs: list[float] = []
-    compute_descriptors(full, [part, dent], cfg, None, None, None, signs)
-    assert signs == [-1.0, 1.0]  # the orientation checks follow the descriptors' sign
-
-
-# ---- orientation of maps on clouds -----------------------------------------------------------
-
-
-def test_tangent_fans_are_wound_by_the_normals():
-    pts, _ = jittered_patch(n=20)
-    nrm = pc.estimate_normals(pts)
-    faces, areas = pc.tangent_fans(pts, nrm)
-    assert len(faces) > 4 * len(pts) and np.all(areas > 0)
-    cross = np.cross(pts[faces[:, 1]] - pts[faces[:, 0]], pts[faces[:, 2]] - pts[faces[:, 0]])
-    assert np.all(np.einsum("ij,ij->i", cross, nrm[faces[:, 0]]) > 0)
-
-
-def test_a_mirrored_map_of_a_cloud_is_told_apart_by_its_orientation():
-    """On a mesh a mirror map reverses every triangle; a cloud's fans must show it too (it
-    scored 0 for every map when clouds had no triangles, so the orientation step was blind)."""
-    from scipy.spatial import cKDTree
-
-    from spfc_core.orientation import orientation_score
-
-    pts, _ = jittered_patch(n=30)
-    cloud = pc.point_cloud_shape(pts)
-    evecs = cloud.eigenpairs(30)[1]
-    identity = np.arange(cloud.n_vertices)
-    mirror = cKDTree(pts).query(pts * [-1.0, 1.0, 1.0] + [1.0, 0.0, 0.0])[1]
-    assert orientation_score(cloud, cloud, identity, evecs) > 0.95
-    assert orientation_score(cloud, cloud, mirror, evecs) < -0.95
-    # a part whose descriptors used the negated normals is wound the other way
-    assert orientation_score(cloud, cloud, identity, evecs, normal_sign=-1.0) < -0.95
