@@ -8,11 +8,11 @@ A point cloud is a :class:`~spfc_core.mesh.Shape` with no faces (``faces`` of sh
   of every point's k-NN in its tangent plane, made into an intrinsic Delaunay *tufted cover*;
   its cotangent stiffness (non-negative weights) and lumped (Voronoi) mass.
 * **Geodesics**: potpourri3d's point-cloud heat method (``PointCloudHeatSolver``).
-* **Normals**: PCA of every point's k nearest neighbours, oriented consistently by propagation
-  over a minimum spanning tree of the Riemannian (k-NN) graph with weights ``1 - |n_i · n_j|``
-  (Hoppe et al. 1992), then per connected component flipped to point away from the component's
-  centroid ("outward" for closed, roughly star-shaped surfaces). Normals stored in the file are
-  used as given. An open part has no outside: its centroid test can point its normals inwards
+* **Normals**: PCA of every point's k nearest neighbours, oriented consistently by the signs
+  that agree best over the k-NN graph (a spectral relaxation, :func:`orient_normals`), then per
+  connected component flipped to point away from the component's centroid ("outward" for
+  closed, roughly star-shaped surfaces). Normals stored in the file are used as given. An
+  open part has no outside: its centroid test can point its normals inwards
   as a whole (2 of the 24 pieces of the SHREC'16 dev m = 3 problems on shape_1: cat piece 3,
   david piece 1), and a flipped normal field gives other SHOT descriptors. So the solver gives
   a part cloud with estimated normals the sign whose descriptors agree with the full shape's
@@ -67,6 +67,8 @@ LAPLACIAN_NEIGHBORS = 30
 #: Part points whose descriptors are compared with the full shape's to choose the sign of the
 #: part's estimated normals (:func:`part_shot_oriented`).
 SIGN_SAMPLE = 500
+#: Components of the orientation graph up to this size get their signs by a dense eigen-solve.
+SPECTRAL_DENSE = 64
 #: Fewest points a cloud may have.
 MIN_POINTS = 16
 
@@ -502,15 +504,16 @@ def _reflected_agreement(pts: FloatArray, nrm: FloatArray, e: IntArray) -> Float
 
 
 def orient_normals(points: NDArray, normals: NDArray, k: int = NORMAL_NEIGHBORS) -> FloatArray:
-    """Consistently orient unit normals: MST propagation, then outward per component.
+    """Consistently orient unit normals: signed-graph spectral signs, then outward per component.
 
-    The sign travels along a minimum spanning tree of the k-NN graph (Hoppe et al. 1992), with
-    the agreement of two normals measured after reflecting one across the plane orthogonal to
-    the edge (:func:`_reflected_agreement`, in the spirit of König & Gumhold 2009): weights
-    ``1 - |agreement|``, a flip where it is negative. Plain ``n_i · n_j`` (Hoppe) flipped whole
-    regions at sharp features and thin parts (5-10 % of the points of SHREC'16 shapes); each
-    connected component is then flipped as a whole when its normals point, on average, towards
-    its centroid.
+    Two neighbours' normals agree by ``a_ij``, measured after reflecting one across the plane
+    orthogonal to the edge (:func:`_reflected_agreement`, in the spirit of König & Gumhold
+    2009). The signs ``s`` maximise ``Σ a_ij s_i s_j`` over the k-NN graph, relaxed to the
+    leading eigenvector of the degree-normalised signed adjacency, per connected component: a
+    global choice, where a propagation along a spanning tree (Hoppe et al. 1992) flips a
+    whole region behind one misleading edge. That happened on the SHREC'16 dog head and
+    david face clouds (see BENCHMARKS.md). Each component is then flipped as a whole when its
+    normals point, on average, towards its centroid.
 
     Parameters
     ----------
@@ -522,25 +525,31 @@ def orient_normals(points: NDArray, normals: NDArray, k: int = NORMAL_NEIGHBORS)
     (n, 3) ndarray
         ``normals`` with some rows negated.
     """
-    from scipy.sparse.csgraph import connected_components, dijkstra, minimum_spanning_tree
+    from scipy.sparse.csgraph import connected_components
+    from scipy.sparse.linalg import ArpackError, eigsh
 
     pts = np.asarray(points, dtype=np.float64)
     nrm = np.array(normals, dtype=np.float64)
     n = len(pts)
     e = knn_edges(pts, k)
     agree = _reflected_agreement(pts, nrm, e)
-    graph = sp.coo_matrix((1.0 - np.abs(agree) + 1e-6, (e[:, 0], e[:, 1])), shape=(n, n))
-    tree = minimum_spanning_tree(graph.tocsr()).tocoo()
-    n_comp, labels = connected_components(tree, directed=False)
-    # Number of sign changes on the tree path from the root: edge lengths 1 (flip) or a tiny
-    # epsilon (keep), so the path length rounds to the flip count.
-    flip = _reflected_agreement(pts, nrm, np.stack([tree.row, tree.col], 1)) < 0
-    path = sp.coo_matrix((np.where(flip, 1.0, 1e-9), (tree.row, tree.col)), shape=(n, n)).tocsr()
+    rows, cols = np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]]
+    signed = sp.coo_matrix((np.r_[agree, agree], (rows, cols)), shape=(n, n)).tocsr()
+    n_comp, labels = connected_components(signed, directed=False)
     for c in range(n_comp):
         members = np.flatnonzero(labels == c)
-        root = int(members[np.argmax(pts[members, 0])])
-        n_flips = np.rint(dijkstra(path, directed=False, indices=root)[members]).astype(np.int64)
-        nrm[members[n_flips % 2 == 1]] *= -1.0
+        sub = signed[members][:, members]
+        deg = np.maximum(np.asarray(abs(sub).sum(axis=1)).ravel(), 1e-12)
+        scale = sp.diags(1.0 / np.sqrt(deg))
+        normalised = scale @ sub @ scale
+        if len(members) <= SPECTRAL_DENSE:
+            vec = np.linalg.eigh(normalised.toarray())[1][:, -1]
+        else:
+            try:
+                vec = eigsh(normalised, k=1, which="LA", v0=np.ones(len(members)))[1][:, 0]
+            except ArpackError:  # no convergence: the dense solve is exact, if slower
+                vec = np.linalg.eigh(normalised.toarray())[1][:, -1]
+        nrm[members[vec < 0]] *= -1.0
         centre = pts[members].mean(axis=0)
         if np.einsum("ij,ij->", nrm[members], pts[members] - centre) < 0:
             nrm[members] *= -1.0
