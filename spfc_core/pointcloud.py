@@ -511,9 +511,9 @@ def orient_normals(points: NDArray, normals: NDArray, k: int = NORMAL_NEIGHBORS)
     2009). The signs ``s`` maximise ``Σ a_ij s_i s_j`` over the k-NN graph, relaxed to the
     leading eigenvector of the degree-normalised signed adjacency, per connected component: a
     global choice, where a propagation along a spanning tree (Hoppe et al. 1992) flips a
-    whole region behind one misleading edge. That happened on the SHREC'16 dog head and
-    david face clouds (see BENCHMARKS.md). Each component is then flipped as a whole when its
-    normals point, on average, towards its centroid.
+    whole region behind one misleading edge (coherent patches of 240-360 points on the
+    SHREC'16 dog and david clouds). Each component is then flipped as a whole when its normals
+    point, on average, towards its centroid.
 
     Parameters
     ----------
