@@ -23,7 +23,6 @@ The solver uses them (:mod:`spfc_core.solver`):
 
 from __future__ import annotations
 
-import csv
 import logging
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -33,6 +32,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .csvtable import read_csv_table
 from .errors import InputError
 from .mesh import Shape
 
@@ -132,41 +132,12 @@ def read_hints_csv(path: str | Path, part_names: Sequence[str]) -> list[Hint]:
         Naming the file, the line and the problem.
     """
     source = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise HintError(source, "hints file not found") from None
-    except UnicodeDecodeError:
-        raise HintError(source, "not a text (UTF-8) CSV file") from None
-    except OSError as exc:
-        raise HintError(source, f"cannot read the hints file: {exc.strerror or exc}") from None
-    lines = [
-        (n, line)
-        for n, line in enumerate(text.splitlines(), start=1)
-        if line.strip() and not line.lstrip().startswith("#")
-    ]
-    if not lines:
-        raise HintError(source, "empty hints file; expected the header part,full_vertex,kind")
-    try:
-        rows = list(csv.reader([line for _, line in lines]))
-    except csv.Error as exc:
-        raise HintError(source, f"malformed CSV: {exc}") from None
-    header = [h.strip().lower() for h in rows[0]]
-    if header != list(CSV_COLUMNS):
-        raise HintError(
-            source,
-            f"line {lines[0][0]}: the header must be exactly part,full_vertex,kind, "
-            f"got {','.join(rows[0])!r}",
-        )
-    if len(rows) == 1:
+    table = read_csv_table(path, CSV_COLUMNS, HintError, "hints")
+    if not table:
         raise HintError(source, "the file has a header but no hints: add one row per vertex")
     hints = []
-    for (n, _), row in zip(lines[1:], rows[1:], strict=True):
+    for n, row in table:
         where = f"line {n}"
-        if len(row) != 3:
-            raise HintError(
-                source, f"{where}: expected 3 values (part,full_vertex,kind), got {len(row)}"
-            )
         kind = _kind(row[2], source, where)
         vertex = _index(row[1], "full_vertex", source, where)
         name = row[0].strip()

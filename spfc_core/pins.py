@@ -22,7 +22,6 @@ The solver and the refinement use them (:mod:`spfc_core.solver`, :mod:`spfc_core
 
 from __future__ import annotations
 
-import csv
 import logging
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -32,6 +31,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .csvtable import read_csv_table
 from .errors import InputError
 from .mesh import Shape
 
@@ -150,39 +150,9 @@ def read_pins_csv(path: str | Path, part_names: Sequence[str]) -> list[Pin]:
         Naming the file, the row and the problem.
     """
     source = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise PinError(source, "pins file not found") from None
-    except UnicodeDecodeError:
-        raise PinError(source, "not a text (UTF-8) CSV file") from None
-    except OSError as exc:
-        raise PinError(source, f"cannot read the pins file: {exc.strerror or exc}") from None
-    lines = [
-        (n, line)
-        for n, line in enumerate(text.splitlines(), start=1)
-        if line.strip() and not line.lstrip().startswith("#")
-    ]
-    if not lines:
-        raise PinError(source, "empty pins file; expected the header part,part_vertex,full_vertex")
-    try:
-        rows = list(csv.reader([line for _, line in lines]))
-    except csv.Error as exc:
-        raise PinError(source, f"malformed CSV: {exc}") from None
-    header = [h.strip().lower() for h in rows[0]]
-    if header != list(CSV_COLUMNS):
-        raise PinError(
-            source,
-            f"line {lines[0][0]}: the header must be exactly part,part_vertex,full_vertex, "
-            f"got {','.join(rows[0])!r}",
-        )
     pins = []
-    for (n, _), row in zip(lines[1:], rows[1:], strict=True):
+    for n, row in read_csv_table(path, CSV_COLUMNS, PinError, "pins"):
         where = f"line {n}"
-        if len(row) != 3:
-            raise PinError(
-                source, f"{where}: expected 3 values (part,part_vertex,full_vertex), got {len(row)}"
-            )
         part = _part_index(row[0].strip(), part_names, source, where)
         pins.append(
             Pin(
