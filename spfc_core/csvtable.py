@@ -9,6 +9,9 @@ from __future__ import annotations
 import csv
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
+
+import numpy as np
 
 from .errors import InputError
 
@@ -76,3 +79,24 @@ def read_csv_table(
             )
         table.append((n, row))
     return table
+
+
+def as_index(value: Any, what: str, source: str, where: str, error: type[InputError]) -> int:
+    """A 0-based integer index from a CSV cell or a Python value (``bool`` refused).
+
+    Raises
+    ------
+    InputError
+        Of type ``error``, naming ``source``, ``where`` (e.g. "line 3") and ``what``.
+    """
+    if isinstance(value, bool):
+        raise error(source, f"{where}: {what} must be an index, got {value!r}")
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    text = str(value).strip()
+    try:
+        return int(text)
+    except ValueError:
+        raise error(
+            source, f"{where}: {what} must be a 0-based integer index, got {text!r}"
+        ) from None

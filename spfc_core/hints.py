@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .csvtable import read_csv_table
+from .csvtable import as_index, read_csv_table
 from .errors import InputError
 from .mesh import Shape
 
@@ -84,17 +84,7 @@ class Hint:
 
 
 def _index(value: Any, what: str, source: str, where: str) -> int:
-    if isinstance(value, bool):
-        raise HintError(source, f"{where}: {what} must be an index, got {value!r}")
-    if isinstance(value, (int, np.integer)):
-        return int(value)
-    text = str(value).strip()
-    try:
-        return int(text)
-    except ValueError:
-        raise HintError(
-            source, f"{where}: {what} must be a 0-based integer index, got {text!r}"
-        ) from None
+    return as_index(value, what, source, where, HintError)
 
 
 def _kind(value: Any, source: str, where: str) -> str:

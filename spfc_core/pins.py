@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .csvtable import read_csv_table
+from .csvtable import as_index, read_csv_table
 from .errors import InputError
 from .mesh import Shape
 
@@ -93,17 +93,7 @@ class Pin:
 
 
 def _as_index(value: Any, what: str, source: str, where: str) -> int:
-    if isinstance(value, bool):
-        raise PinError(source, f"{where}: {what} must be a vertex index, got {value!r}")
-    if isinstance(value, (int, np.integer)):
-        return int(value)
-    text = str(value).strip()
-    try:
-        return int(text)
-    except ValueError:
-        raise PinError(
-            source, f"{where}: {what} must be a 0-based integer vertex index, got {text!r}"
-        ) from None
+    return as_index(value, what, source, where, PinError)
 
 
 def _part_index(name: str, part_names: Sequence[str], source: str, where: str) -> int:
