@@ -38,6 +38,7 @@ REFINE_METHODS = ("regzoomout", "zoomout", "icp", "none")
 
 #: SHOT variants (:func:`spfc_core.descriptors.shot`).
 SHOT_VARIANTS = ("official", "pfm")
+SHOT_SIGNS = ("auto", "signed", "unsigned")
 
 
 @dataclass
@@ -52,6 +53,11 @@ class DescriptorConfig(CheckedConfig):
         SHOT radius as a fraction of sqrt(area(full)); the same absolute radius on all shapes.
     shot_bins : int
     shot_variant : {"official", "pfm"}
+    shot_sign : {"auto", "signed", "unsigned"}
+        Whether SHOT bins the cosine of the neighbours' normals (``"signed"``) or its absolute
+        value (``"unsigned"``, independent of the normals' signs). ``"auto"``: unsigned for
+        every shape of a problem where a shape is a point cloud with estimated normals,
+        signed otherwise (:func:`spfc_core.cloud_normals.unsigned_shot_wanted`).
     wks_energies : int
     """
 
@@ -59,6 +65,7 @@ class DescriptorConfig(CheckedConfig):
     shot_radius: float = 0.05
     shot_bins: int = 10
     shot_variant: Literal["official", "pfm"] = "official"
+    shot_sign: Literal["auto", "signed", "unsigned"] = "auto"
     wks_energies: int = 100
 
     RULES: ClassVar[dict[str, Rule]] = {
@@ -66,6 +73,7 @@ class DescriptorConfig(CheckedConfig):
         "shot_radius": real(0.0, lo_open=True),
         "shot_bins": integer(1),
         "shot_variant": choice(*SHOT_VARIANTS),
+        "shot_sign": choice(*SHOT_SIGNS),
         "wks_energies": integer(2),
     }
 

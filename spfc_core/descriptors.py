@@ -423,6 +423,7 @@ def _shot_kernel(
     pfm: bool,
     interpolate: bool,
     min_count: int,
+    fold: bool,
     out: NDArray,
     valid: NDArray,
 ) -> None:
@@ -454,6 +455,8 @@ def _shot_kernel(
                 + normals[j, 1] * frame[2, 1]
                 + normals[j, 2] * frame[2, 2]
             )
+            if fold:  # sign-invariant: |cos| stretched over all the cosine bins
+                cosine[t] = 2.0 * abs(cosine[t]) - 1.0
         row = out[i]
         _accumulate_kernel(local, dist, cosine, radius, n_bins, pfm, interpolate, row)
         nrm = 0.0
@@ -608,6 +611,7 @@ def shot(
     interpolate: bool = True,
     dtype: type = np.float64,
     return_valid: bool = False,
+    sign_invariant: bool = False,
 ) -> FloatArray | tuple[FloatArray, NDArray]:
     """SHOT descriptors of every vertex.
 
@@ -633,6 +637,11 @@ def shot(
         Output type (computation is in float64).
     return_valid : bool
         Also return the ``(n,)`` bool mask of non-degenerate vertices.
+    sign_invariant : bool
+        Bin ``2 |cos| - 1`` instead of the cosine between a neighbour's normal and the LRF's z
+        axis: the descriptor no longer depends on the signs of the normals (for point clouds,
+        whose estimated normals have unreliable signs; see :mod:`spfc_core.cloud_normals`).
+        The LRF itself never depends on the normals.
 
     Returns
     -------
@@ -680,6 +689,7 @@ def shot(
         pfm,
         bool(interpolate),
         min_count,
+        bool(sign_invariant),
         out,
         valid,
     )

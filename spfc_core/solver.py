@@ -161,13 +161,16 @@ def compute_descriptors(
     F : list of (n_i, d) ndarray
     """
     from . import descriptors as dsc
-    from .pointcloud import part_shot_oriented
+    from .cloud_normals import part_shot_oriented, unsigned_shot_wanted
 
     if cfg.kind == "shot":
         radius = dsc.shot_radius(full, cfg.shot_radius)
-        kw = dict(radius=radius, n_bins=cfg.shot_bins, variant=cfg.shot_variant)
+        unsigned = unsigned_shot_wanted(full, parts, cfg.shot_sign)
+        kw = dict(
+            radius=radius, n_bins=cfg.shot_bins, variant=cfg.shot_variant, sign_invariant=unsigned
+        )
         g = dsc.shot(full, **kw)
-        # a part cloud's normal sign is chosen where its descriptors agree with the full's
+        # signed SHOT: a part cloud's normal sign is chosen where its descriptors agree best
         return g, [part_shot_oriented(p, g, **kw) for p in parts]
     if cfg.kind == "wks":
         energies, sigma = dsc.wks_energies(evals_full, cfg.wks_energies)

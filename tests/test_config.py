@@ -82,6 +82,7 @@ BAD = [
     ("solver.descriptors.shot_radius", 0.0, POS),
     ("solver.descriptors.shot_bins", 0, INT_GE1),
     ("solver.descriptors.shot_variant", "fast", "'official' or 'pfm'"),
+    ("solver.descriptors.shot_sign", "both", "'auto', 'signed' or 'unsigned'"),
     ("solver.descriptors.wks_energies", 1, "an integer >= 2"),
     ("solver.data.alpha", -0.1, NONNEG),
     ("solver.data.rho0", 0.0, POS),

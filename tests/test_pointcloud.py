@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import gzip
 import math
 import warnings
@@ -581,7 +582,7 @@ def test_part_cloud_normals_get_the_sign_whose_descriptors_agree_with_the_full_s
     # premise: the estimate is flipped as a whole on the part, right on the closed full shape
     assert np.mean(np.einsum("ij,ij->i", part.vertex_normals, dent.vertex_normals)) < -0.9
     assert np.mean(np.einsum("ij,ij->i", full.vertex_normals, mesh.vertex_normals)) > 0.9
-    cfg = MatchConfig().solver.descriptors
+    cfg = dataclasses.replace(MatchConfig().solver.descriptors, shot_sign="signed")
     assert cfg.kind == "shot"
     G, (F,) = compute_descriptors(full, [part], cfg, None, None, None)
     kw = dict(
@@ -598,3 +599,86 @@ def test_part_cloud_normals_get_the_sign_whose_descriptors_agree_with_the_full_s
     given = Shape(part.vertices, part.faces, point_normals=part.vertex_normals)
     _, (F_given,) = compute_descriptors(full, [given], cfg, None, None, None)
     np.testing.assert_allclose(F_given, dsc.shot(given, **kw))
+
+
+# ---- sign-invariant SHOT for clouds --------------------------------------------------------
+
+
+def finned_blob() -> Shape:
+    """A closed surface with a thin fin (an ellipsoid squashed to 0.04 along x where y > 0.3):
+    a k-NN set on the fin spans both of its sides, so estimated normal signs go wrong there."""
+    sphere = icosphere(5)
+    v = np.asarray(sphere.vertices, dtype=np.float64).copy()
+    fin = v[:, 1] > 0.3
+    v[fin, 0] *= 0.04
+    v[:, 1] *= 1.8
+    return Shape.from_arrays(v, sphere.faces, name="finned")
+
+
+def test_unsigned_shot_ignores_the_signs_of_the_normals():
+    from spfc_core import descriptors as dsc
+
+    mesh = finned_blob()
+    cloud = pc.as_point_cloud(mesh)
+    radius = dsc.shot_radius(mesh, 0.05)
+    rng = np.random.default_rng(0)
+    flips = rng.choice([-1.0, 1.0], size=(cloud.n_vertices, 1))
+    nrm = np.asarray(cloud.vertex_normals)
+    unsigned = dsc.shot(cloud, radius, normals=nrm, sign_invariant=True)
+    np.testing.assert_allclose(
+        dsc.shot(cloud, radius, normals=flips * nrm, sign_invariant=True), unsigned, atol=1e-12
+    )
+    signed = dsc.shot(cloud, radius, normals=nrm)
+    assert np.abs(dsc.shot(cloud, radius, normals=flips * nrm) - signed).max() > 0.1
+    assert np.allclose(np.linalg.norm(unsigned, axis=1), 1.0)
+
+
+def test_unsigned_shot_matches_a_thin_fin_whose_estimated_signs_fail():
+    """On the fin the estimated normals have both signs against the mesh's (premise), and the
+    part's disagree with the full shape's: signed SHOT matches the fin's points poorly, the
+    solver's default (unsigned for clouds with estimated normals) as well as elsewhere."""
+    from scipy.spatial import cKDTree
+
+    from spfc_core.mesh import normalize_together
+    from spfc_core.solver import compute_descriptors
+
+    mesh = finned_blob()
+    dot = np.einsum("ij,ij->i", pc.as_point_cloud(mesh).vertex_normals, mesh.vertex_normals)
+    fin = np.abs(mesh.vertices[:, 0]) < 0.05
+    assert np.mean(dot[fin] < 0) > 0.02 and np.mean(dot[~fin] < 0) < 0.01  # premise
+    keep = mesh.vertices[:, 1] > 0.3
+    piece = mesh.submesh(keep, name="piece")[0]
+    full, (part,), _ = normalize_together(pc.as_point_cloud(mesh), [pc.as_point_cloud(piece)])
+    truth = full.vertices[np.flatnonzero(keep)]
+    on_fin = fin[keep]
+    errors = {}
+    for sign in ("signed", "auto"):
+        cfg = dataclasses.replace(MatchConfig().solver.descriptors, shot_sign=sign)
+        G, (F,) = compute_descriptors(full, [part], cfg, None, None, None)
+        nearest = cKDTree(G).query(F)[1]
+        errors[sign] = np.linalg.norm(full.vertices[nearest] - truth, axis=1)[on_fin].mean()
+    # measured: signed 0.091, unsigned 0.0095 (area-normalised units)
+    assert errors["auto"] < 0.3 * errors["signed"], errors
+
+
+def test_problems_with_an_estimated_cloud_get_unsigned_shot_everywhere():
+    from spfc_core import descriptors as dsc
+    from spfc_core.cloud_normals import unsigned_shot_wanted
+    from spfc_core.mesh import normalize_together
+    from spfc_core.solver import compute_descriptors
+
+    mesh, dent = dented_blob()
+    cfg = MatchConfig().solver.descriptors
+    assert cfg.shot_sign == "auto"
+    full, (part,), _ = normalize_together(mesh, [pc.as_point_cloud(dent)])
+    kw = dict(radius=dsc.shot_radius(full, cfg.shot_radius), n_bins=cfg.shot_bins)
+    G, (F,) = compute_descriptors(full, [part], cfg, None, None, None)
+    np.testing.assert_allclose(G, dsc.shot(full, sign_invariant=True, **kw))
+    np.testing.assert_allclose(F, dsc.shot(part, sign_invariant=True, **kw))
+    # meshes only, or clouds whose file gave normals: signed
+    given = Shape(part.vertices, part.faces, point_normals=part.vertex_normals)
+    assert not unsigned_shot_wanted(full, [given]) and not unsigned_shot_wanted(full, [dent])
+    assert unsigned_shot_wanted(full, [dent], "unsigned")
+    assert not unsigned_shot_wanted(full, [part], "signed")
+    G_mesh, _ = compute_descriptors(full, [given], cfg, None, None, None)
+    np.testing.assert_allclose(G_mesh, dsc.shot(full, **kw))
