@@ -154,16 +154,76 @@ def face_orientations(
     return np.sign(np.einsum("ij,ij->i", normal_img, normal_tgt))
 
 
+#: Neighbours of the fan around every point of a point-cloud part (:func:`point_orientations`).
+FAN_NEIGHBORS = 8
+
+
+def point_orientations(
+    part: Shape,
+    full: Shape,
+    p2p: NDArray,
+    evecs_part: NDArray,
+    lowpass_k: int = 30,
+    k: int = FAN_NEIGHBORS,
+) -> NDArray[np.float64]:
+    """Signed orientation of the image of every point's neighbour fan (point-cloud parts).
+
+    A cloud has no triangles: the ``k`` nearest neighbours of every part point, ordered by
+    angle around its (estimated) normal, make a fan of triangles, counter-clockwise as a
+    mesh's faces are around their normals. The fan is carried by the low-pass image of the
+    map (as in :func:`face_orientations`) and its area vector compared with the sum of the
+    full shape's normals at the targets of the point and its neighbours. Fan triangles
+    across an angular gap larger than π (a boundary) are left out.
+
+    Returns
+    -------
+    (n_part,) float64 ndarray
+        +1 where the image keeps the fan's orientation, −1 where it reverses it, 0 for
+        degenerate images.
+    """
+    from .pointcloud import knn
+
+    p2p = _check_map(p2p, part, full)
+    kk = int(min(max(lowpass_k, 1), evecs_part.shape[1]))
+    basis = np.asarray(evecs_part[:, :kk], dtype=np.float64)
+    image = basis @ (basis.T @ (part.mass[:, None] * full.vertices[p2p]))
+    pts = part.vertices
+    nrm = np.asarray(part.vertex_normals, dtype=np.float64)
+    idx, _ = knn(pts, k)
+    helper = np.where(np.abs(nrm[:, [0]]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+    u = np.cross(nrm, helper)
+    u /= np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-300)
+    v = np.cross(nrm, u)
+    d = pts[idx] - pts[:, None, :]
+    ang = np.arctan2(np.einsum("nkj,nj->nk", d, v), np.einsum("nkj,nj->nk", d, u))
+    order = np.argsort(ang, axis=1)
+    ring = np.take_along_axis(idx, order, axis=1)
+    a_sorted = np.take_along_axis(ang, order, axis=1)
+    gap = np.diff(np.c_[a_sorted, a_sorted[:, :1] + 2.0 * np.pi], axis=1)
+    nxt = np.roll(ring, -1, axis=1)
+    e1 = image[ring] - image[:, None, :]
+    e2 = image[nxt] - image[:, None, :]
+    area = (np.cross(e1, e2) * (gap < np.pi)[:, :, None]).sum(axis=1)
+    fn = np.asarray(full.vertex_normals)
+    target = fn[p2p] + fn[p2p[idx]].sum(axis=1)
+    return np.sign(np.einsum("ij,ij->i", area, target))
+
+
 def orientation_score(
     part: Shape, full: Shape, p2p: NDArray, evecs_part: NDArray, lowpass_k: int = 30
 ) -> float:
-    """Area-weighted mean of :func:`face_orientations`, in [−1, 1].
+    """Area-weighted mean of :func:`face_orientations`, in [−1, 1] (a point-cloud part: the
+    mass-weighted mean of :func:`point_orientations`).
 
     Correct maps measured 0.92–1.0 on the demo and SHREC'16; a mirror map is near −1, a map
     whose one half is reversed near 0.
     """
-    s = face_orientations(part, full, p2p, evecs_part, lowpass_k)
-    w = part.face_areas
+    if part.is_point_cloud:
+        s = point_orientations(part, full, p2p, evecs_part, lowpass_k)
+        w = part.mass
+    else:
+        s = face_orientations(part, full, p2p, evecs_part, lowpass_k)
+        w = part.face_areas
     return float(np.sum(w * s) / max(float(w.sum()), 1e-300))
 
 
@@ -254,6 +314,9 @@ def consistent_vertices(
 ) -> NDArray[np.int64]:
     """Part vertices whose incident faces' images keep their orientation (area-weighted mean
     of :func:`face_orientations` above ``cfg.good_level``)."""
+    if part.is_point_cloud:
+        po = point_orientations(part, full, p2p, evecs_part, cfg.lowpass_k)
+        return np.flatnonzero(po > cfg.good_level)
     fo = face_orientations(part, full, p2p, evecs_part, cfg.lowpass_k) * part.face_areas
     acc = np.zeros(part.n_vertices)
     wsum = np.zeros(part.n_vertices)
@@ -564,6 +627,7 @@ __all__ = [
     "orientation_commutativity",
     "orientation_operator",
     "orientation_score",
+    "point_orientations",
     "orientation_trimmed_zoomout",
     "region_frame",
     "symmetric_candidates",

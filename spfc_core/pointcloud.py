@@ -8,15 +8,10 @@ A point cloud is a :class:`~spfc_core.mesh.Shape` with no faces (``faces`` of sh
   of every point's k-NN in its tangent plane, made into an intrinsic Delaunay *tufted cover*;
   its cotangent stiffness (non-negative weights) and lumped (Voronoi) mass.
 * **Geodesics**: potpourri3d's point-cloud heat method (``PointCloudHeatSolver``).
-* **Normals**: PCA of every point's k nearest neighbours, oriented consistently by the signs
-  that agree best over the k-NN graph (a spectral relaxation, :func:`orient_normals`), then per
-  connected component flipped to point away from the component's centroid ("outward" for
-  closed, roughly star-shaped surfaces). Normals stored in the file are used as given. An
-  open part has no outside: its centroid test can point its normals inwards
-  as a whole (2 of the 24 pieces of the SHREC'16 dev m = 3 problems on shape_1: cat piece 3,
-  david piece 1), and a flipped normal field gives other SHOT descriptors. So the solver gives
-  a part cloud with estimated normals the sign whose descriptors agree with the full shape's
-  (:func:`part_shot_oriented`).
+* **Normals**: :mod:`spfc_core.cloud_normals` (re-exported here): PCA of every point's k nearest
+  neighbours, signed consistently over the k-NN graph and outward per component; normals
+  stored in the file are used as given. Their signs are unreliable on thin parts and open
+  pieces, so a problem with a cloud whose normals are estimated gets sign-invariant SHOT.
 * **Adjacency**: the symmetrised k-NN graph (:data:`GRAPH_NEIGHBORS` neighbours), with its
   components bridged where the robust Laplacian couples them (:func:`cloud_edges`): an
   anisotropic sampling can split a k-NN graph into pieces (a dense ear or eye) that are one
