@@ -92,6 +92,26 @@ def test_mirror_map_reverses_orientation(problem):
     assert face_orientations(part, full, gt, evecs).shape == (part.n_faces,)
 
 
+def test_point_cloud_parts_are_scored_on_neighbour_fans(problem):
+    """A cloud part has no triangles: the fans of its nearest neighbours, around its
+    estimated normals, separate the direct map from the mirror map as the faces do; the
+    consistent points of the direct map are nearly all of them, of the mirror map few."""
+    from spfc_core.orientation import OrientationConfig, consistent_vertices, point_orientations
+    from spfc_core.pointcloud import as_point_cloud
+
+    full, part, gt, mirror = problem
+    cloud, full_cloud = as_point_cloud(part), as_point_cloud(full)
+    assert cloud.n_vertices == part.n_vertices and full_cloud.n_vertices == full.n_vertices
+    evecs = cloud.eigenpairs(30)[1]
+    for target in (full, full_cloud):  # a mesh or a cloud full shape
+        assert orientation_score(cloud, target, gt, evecs) > 0.9
+        assert orientation_score(cloud, target, mirror, evecs) < -0.9
+    assert point_orientations(cloud, full_cloud, gt, evecs).shape == (cloud.n_vertices,)
+    cfg = OrientationConfig()
+    assert len(consistent_vertices(cloud, full_cloud, gt, evecs, cfg)) > 0.9 * cloud.n_vertices
+    assert len(consistent_vertices(cloud, full_cloud, mirror, evecs, cfg)) < 0.1 * cloud.n_vertices
+
+
 def test_symmetric_candidates_contain_the_reflection(problem):
     full, part, gt, mirror = problem
     region = np.zeros(full.n_vertices, dtype=bool)
