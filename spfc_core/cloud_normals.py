@@ -3,9 +3,10 @@
 A point cloud without normals in its file gets them from :func:`estimate_normals`: PCA of every
 point's k nearest neighbours (:func:`pca_normals`), signed consistently by the leading
 eigenvector of the signed neighbour graph (:func:`orient_normals`), then outward per component
-by a centroid test. The signs are the weak part of the estimate: on the SHREC'16 full shapes
-2-5 % of the points (thin ears, tails, fingers, where a k-NN set spans both sides of a sheet)
-get the sign opposite to the mesh normal's, and an open part has no outside to go by.
+by a centroid test. The signs are the weak part of the estimate: on the SHREC'16 development
+full shapes 1-5 % of the points (thin ears, tails, fingers, where a k-NN set spans both sides
+of a sheet) get the sign opposite to the mesh normal's, on the parts 1-8 % (one part 25 %),
+and an open part has no outside to go by.
 
 SHOT bins the cosine between the neighbours' normals and the local frame's z axis (whose sign
 comes from the geometry, not from the normals), so a flipped normal moves its contribution to
@@ -13,10 +14,15 @@ the mirrored cosine bin. Two remedies, both applied by the solver:
 
 * **Sign-invariant SHOT** (:func:`unsigned_shot_wanted`): when any shape of a problem is a cloud
   with estimated normals, every shape's SHOT bins ``|cos|`` (``shot(..., sign_invariant=True)``),
-  so the normal signs do not matter at all. Measured on the SHREC'16 cuts development split
-  (BENCHMARKS.md, "Point clouds"), it is what brings clouds near the meshes pairwise.
+  so the normal signs do not matter at all. On the SHREC'16 cuts development split (pairwise,
+  shape_1 and shape_2) it took the dog shape_2 cloud from 20.9 to 1.9 (x100; mesh 1.5), where
+  giving the PCA normals the mesh normals' signs only reached 10.8.
 * **A part's global sign** (:func:`part_shot_oriented`, signed SHOT only): a part cloud's
   estimated normals get the sign whose descriptors agree better with the full shape's.
+
+The orientation check of maps on a cloud part (:func:`spfc_core.orientation.point_orientations`)
+still reads the signs: it is reliable where most of them are right (ground-truth maps score
+0.82-0.98 on 15 of the 16 development cloud parts; michael shape_2, 25 % wrong, 0.55).
 """
 
 from __future__ import annotations
