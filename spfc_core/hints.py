@@ -554,7 +554,7 @@ def hinted_proposal_Z(
     elsewhere, its hint belongs to its region and the "no part" vertices to none. A part
     with enough pins for a landmark proposal keeps it."""
     from .pins import LANDMARK_PROPOSAL_PINS
-    from .solver import _masks_to_Z, _pinned_masks
+    from .relocalise import masks_to_Z, pinned_masks
 
     pins, m = state.pins, len(state.parts)
     skip = [pins is not None and len(pins.rows[i]) >= LANDMARK_PROPOSAL_PINS for i in range(m)]
@@ -573,8 +573,8 @@ def hinted_proposal_Z(
     )
     reach = pins.reach_masks(state.full, state.parts) if pins else [None] * m
     areas = np.array([p.area for p in state.parts])
-    masks = _pinned_masks(state, state.proposal_scores, reach, areas, cfg.joint)
-    return _masks_to_Z(masks, cfg.init_z)
+    masks = pinned_masks(state, state.proposal_scores, reach, areas, cfg.joint)
+    return masks_to_Z(masks, cfg.init_z)
 
 
 def simulate_hints(

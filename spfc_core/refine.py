@@ -259,6 +259,64 @@ STRATEGIES: dict[str, Strategy] = {
 }
 
 
+def polish_map(
+    state: SolverState, i: int, p2p: NDArray, cfg: RefineConfig, reporter: Reporter | None = None
+) -> NDArray:
+    """Part ``i``'s earlier refined map polished in place of a whole refinement: ZoomOut at
+    its final size only (``(r_i, k)``, nearest neighbours, ``cfg.zoomout.n_extra_final``
+    extra iterations that stop at the fixed point), within the same target region as
+    :func:`refine` (images outside it are recovered first), the pins fixed. No orientation
+    step: the earlier map's orientation was chosen when it was refined. A re-match whose
+    data and region did not change (:mod:`spfc_core.rematch`) stays in its map's basin.
+
+    Parameters
+    ----------
+    state : SolverState
+    i : int
+    p2p : (n_i,) int64 ndarray
+        The earlier refined map of part ``i`` (full vertex indices).
+    cfg : RefineConfig
+
+    Returns
+    -------
+    (n_i,) int64 ndarray
+    """
+    reporter = reporter or Reporter()
+    if cfg.method == "none":
+        return state.p2p[i].copy()
+    mask = target_region(state, i, cfg.grow_rings) if cfg.non_colliding else None
+    pins = getattr(state, "pins", None)
+    fixed = pins.of(i) if pins and len(pins.rows[i]) else None
+    if fixed is not None:
+        mask = pinned_target(state, i, mask)
+    k_end = max(1, min(int(round(state.r[i])), state.evecs_parts[i].shape[1]))
+    zcfg = dataclasses.replace(cfg.zoomout, k0=k_end, k_end=k_end, method="knn")
+    res = ZoomOut(zcfg)(
+        state.evecs_parts[i],
+        state.parts[i].mass,
+        state.evecs_full,
+        state.full.mass,
+        init_p2p=np.asarray(p2p, dtype=np.int64),
+        r=state.r[i],
+        k=state.evecs_full.shape[1],
+        target_mask=mask,
+        cancel=reporter.cancelled,
+        evals_part=state.evals_parts[i],
+        fixed=fixed,
+    )
+    maps = [m.copy() for m in state.p2p]
+    maps[i] = res.p2p
+    reporter.emit(
+        "zoomout",
+        outer=0,
+        inner=i + 1,
+        k_part=k_end,
+        p2p=maps,
+        message=f"ZoomOut part {i + 1}/{len(state.parts)}: polish of the earlier map",
+    )
+    return pins.impose(maps)[i] if pins else res.p2p
+
+
 def refine(
     state: SolverState, cfg: RefineConfig, reporter: Reporter | None = None
 ) -> list[NDArray]:

@@ -38,6 +38,7 @@ import logging
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -45,6 +46,7 @@ from threadpoolctl import threadpool_limits
 
 from .config import DescriptorConfig, MatchConfig
 from .errors import InputError
+from .hints import Hint, HintSet, check_hints
 from .mesh import Shape
 from .pins import Pin, PinSet, check_pins
 from .progress import CancelLike, Reporter, Snapshot
@@ -55,6 +57,17 @@ log = logging.getLogger(__name__)
 #: warm region and Q already are a converged solver state, one more relocalisation, z-step
 #: and Q-step take in the change (pins, config).
 WARM_OUTER = 1
+#: z-step iterations of a *steady* re-match (the part's mesh, pins, hints and the config
+#: those of its result; its region kept off the fixed parts): it continues from the
+#: previous indicators, without re-localisation (``solver.z_maxiter`` is an upper bound).
+STEADY_Z_MAXITER = 5
+#: A steady re-match whose region keeps at least this IoU (by area) with the previous one
+#: polishes the previous point map (:func:`spfc_core.refine.polish_map`) instead of the
+#: full refinement from the solver's map.
+STEADY_REFINE_IOU = 0.9
+#: A re-match is steady only while the fixed parts claim at most this share of the area of
+#: the part's previous region.
+STEADY_MAX_LOST = 0.05
 #: A part whose current region keeps less than this share of its area off the fixed parts'
 #: regions is reset (region proposal, Q from the identity) rather than warm-started.
 WARM_MIN_AREA = 0.5
@@ -248,6 +261,28 @@ def _expander(result, index: int, allowed: NDArray, callback) -> Callable[[Snaps
     return expand
 
 
+def _steady_Z(result, index: int, allowed: NDArray) -> NDArray:
+    """The one-part Z (2, n) of the previous result: row 1 ``z(η_i)`` on the allowed vertices
+    (``-Z_MAX`` elsewhere), row 0 ``z(η_0)`` there and ``z(1 − η_i)`` = ``Z_MAX`` on the fixed
+    parts' regions (in the one-part problem nothing else covers them)."""
+    from .solver import z_of
+
+    eta = np.where(allowed, np.asarray(result.parts[index].eta, dtype=np.float64), 0.0)
+    eta0 = np.where(allowed, np.asarray(result.eta_null, dtype=np.float64), 1.0 - eta)
+    return z_of(np.vstack([eta0, eta]))
+
+
+def _region_iou(a: NDArray, b: NDArray, mass: NDArray) -> float:
+    """Area-weighted IoU of two vertex masks (1 when both are empty)."""
+    union = float(mass[a | b].sum())
+    return float(mass[a & b].sum()) / union if union > 0 else 1.0
+
+
+def _part_hints(hints: Sequence[Hint], index: int) -> set[Hint]:
+    """The hints that bear on part ``index``: its "here" hints and every "no part" hint."""
+    return {h for h in hints if h.part is None or h.part == index}
+
+
 def rematch_part(
     full: Shape,
     parts: Sequence[Shape],
@@ -258,6 +293,7 @@ def rematch_part(
     callback: Callable[[Snapshot], None] | None = None,
     cancel: CancelLike = None,
     warm: WarmStart | None = None,
+    hints: Sequence[Hint] | None = None,
 ):
     """Re-solve part ``index`` alone, warm-started from ``result``; the other parts fixed.
 
@@ -284,36 +320,30 @@ def rematch_part(
     warm : WarmStart, optional
         The previous run's precomputations (``result.warm_start`` by default); without one the
         eigenpairs and descriptors are computed again.
+    hints : sequence of Hint (or (part, full_vertex, kind)), optional
+        Every current region hint (file vertex order; checked against the whole problem, as
+        :func:`spfc_core.pipeline.match` does): part ``index``'s "here" hints and the "no
+        part" hints bind the re-matched part; the other parts' "here" vertices stay off its
+        region.
 
     Returns
     -------
     MatchResult
         The other parts' ``PartResult`` objects unchanged, part ``index`` re-solved; ``η_0``
-        changes only on the allowed vertices; ``timings`` and ``energies`` of the re-match.
+        changes only on the allowed vertices; ``timings`` and ``energies`` of the re-match;
+        ``hints``: the other parts' hints as their results used them, the current ones of
+        part ``index`` and the "no part" hints.
 
     Raises
     ------
     InputError
         A part index out of range, a result of another problem, a problem matched on
-        decimated working meshes.
+        decimated working meshes; :class:`~spfc_core.hints.HintError` for bad hints.
     """
     from .confidence import part_confidences
-    from .dataterm import part_coefficients
-    from .hamiltonian import PartRegularizerSet
-    from .pipeline import MatchResult, PartResult, check_problem
-    from .proposals import propose_regions
-    from .refine import refine
-    from .segmentation import SegmentationTerms
-    from .solver import (
-        _masks_to_Z,
-        _pinned_masks,
-        _q_step,
-        _z_step,
-        eta_of,
-        final_maps,
-        pinned_proposal_Z,
-        relocalised_Z,
-    )
+    from .pipeline import check_problem
+    from .refine import polish_map, refine
+    from .solver import final_maps
 
     config = config or result.config
     config.check()
@@ -322,17 +352,101 @@ def rematch_part(
     check_rematch(full, parts, result, index, config)
     pins = check_pins(pins, full, parts)
     pin_set = PinSet.from_pins(pins, full, parts) if pins else None
+    hints = check_hints(hints, full, parts, pins=pins)
+    hint_set = HintSet.from_hints(hints, full, len(parts)) if hints else None
     warm = warm if warm is not None else getattr(result, "warm_start", None)
     cfg = config.solver
     allowed = available_region(result, index)
+    if hint_set:  # the other parts' "here" vertices are theirs
+        allowed &= ~np.delete(hint_set.here, index, axis=0).any(axis=0)
     if pin_set:
         allowed[pin_set.targets[index]] = True
+    same_data = (
+        config == result.config
+        and {p for p in pins if p.part == index} == {p for p in result.pins if p.part == index}
+        and _part_hints(hints, index) == _part_hints(getattr(result, "hints", []), index)
+    )
     reporter = Reporter(_expander(result, index, allowed, callback) if callback else None, cancel)
     t0 = time.perf_counter()
     with threadpool_limits(limits=config.blas_threads, user_api="blas"):
         reporter.emit("setup", message="warm start")
         state, reset = _one_part_state(full, parts, result, index, cfg, warm, pin_set, allowed)
         state.allowed = [allowed]
+        if hint_set:
+            state.hints = HintSet(hint_set.here[[index]], hint_set.none.copy())
+        region_before = np.asarray(result.parts[index].eta) > 0.5
+        lost = float(state.full.mass[region_before & ~allowed].sum())
+        steady = (
+            same_data
+            and not reset
+            and lost <= STEADY_MAX_LOST * float(state.full.mass[region_before].sum())
+        )
+        problem = _PartProblem.build(state, cfg)
+        t1 = time.perf_counter()
+        state.timings["setup"] = t1 - t0
+        if steady:
+            _solve_steady(state, result, index, allowed, cfg, problem, reporter)
+        else:
+            _solve_changed(state, result, index, cfg, problem, reporter, reset, same_data)
+        state.p2p, state.C = final_maps(state)
+        t2 = time.perf_counter()
+        iou = _region_iou(region_before, state.etas[1] > 0.5, state.full.mass)
+        if steady and iou >= STEADY_REFINE_IOU:
+            # the data and the region barely changed: polish the previous map, in its basin
+            p2p = polish_map(state, 0, result.parts[index].p2p, config.refine, reporter)
+        else:
+            p2p = refine(state, config.refine, reporter)[0]
+        t3 = time.perf_counter()
+        confidence, signals = part_confidences(state, [p2p])[0]
+    t4 = time.perf_counter()
+    log.debug(
+        "re-matched part %d (%s, region IoU %.3f with the previous) in %.2f s",
+        index + 1,
+        "reset" if reset else ("steady" if steady else "warm"),
+        iou,
+        t4 - t0,
+    )
+    timings = {
+        "setup": t1 - t0,
+        "solver": t2 - t0,
+        "refine": t3 - t2,
+        "confidence": t4 - t3,
+        "total": t4 - t0,
+    }
+    out = _rematched_result(result, index, parts[index], state, p2p, (confidence, signals))
+    out.timings, out.config = timings, config
+    out.pins = [p for p in result.pins if p.part != index] + [p for p in pins if p.part == index]
+    out.hints = [h for h in getattr(result, "hints", []) if h.part not in (None, index)]
+    out.hints += [h for h in hints if h.part in (None, index)]
+    if warm is not None:
+        out.warm_start = _updated_warm(warm, state, index, parts, cfg.descriptors)
+    reporter.emit(
+        "done",  # one-part arrays, expanded to the whole problem's like every snapshot
+        outer=len(state.energy_history),
+        eta=state.etas.astype(np.float32),
+        p2p=[p2p.copy()],
+        message="finished",
+    )
+    return out
+
+
+@dataclass
+class _PartProblem:
+    """The one-part solver terms: descriptor coefficients ``A``, the full shape's descriptors
+    (with the pins' landmarks), R_part and the segmentation terms (with the hints)."""
+
+    A: list[NDArray]
+    G: Any
+    regularizers: Any
+    segmentation: Any
+
+    @classmethod
+    def build(cls, state, cfg) -> _PartProblem:
+        from .dataterm import part_coefficients
+        from .hamiltonian import PartRegularizerSet
+        from .hints import HintPenalty
+        from .segmentation import SegmentationTerms
+
         part_n, full_n = state.parts[0], state.full
         g, f = state.descriptors
         g_data, f_data = (
@@ -346,78 +460,78 @@ def rematch_part(
         if not cfg.joint:
             seg_cfg = dataclasses.replace(seg_cfg, partition_weight=0.0)
         segmentation = SegmentationTerms(full_n, np.array([part_n.area]), seg_cfg)
-        areas = np.array([part_n.area])
-        if reset:
-            _, scores = propose_regions(
-                full_n,
-                [part_n],
-                g,
-                [f[0]],
-                state.evals_full,
-                state.evecs_full,
-                knn=cfg.proposal_knn,
-                heat_t=cfg.proposal_heat_t,
-                joint=cfg.joint,
-            )
-        else:
-            scores = np.asarray(result.parts[index].eta, dtype=np.float64)[None]
-        state.proposal_scores = np.asarray(scores, dtype=np.float64)
-        reach = state.pins.reach_masks(full_n, [part_n]) if state.pins else [None]
-        state.Z = _masks_to_Z(_pinned_masks(state, scores, reach, areas, cfg.joint), cfg.init_z)
-        if state.pins:
-            state.Z = pinned_proposal_Z(state, cfg)
-        state.etas = eta_of(state.Z)
-        state.Z_init = state.Z.copy()
-        t1 = time.perf_counter()
-        state.timings["setup"] = t1 - t0
-        warm_cfg = dataclasses.replace(
-            cfg,
-            data=dataclasses.replace(
-                cfg.data,
-                max_outer=cfg.q_maxiter_warm,
-                min_outer=min(cfg.data.min_outer, cfg.q_maxiter_warm),
-            ),
+        if state.hints:
+            segmentation = HintPenalty(state.hints, full_n, cfg.hint_weight, segmentation)
+        return cls(A, g_data, regularizers, segmentation)
+
+
+def _solve_steady(state, result, index, allowed, cfg, problem: _PartProblem, reporter) -> None:
+    """The part's data are those of its result: from its previous indicators (soft, no
+    re-localisation) one short z-step (:data:`STEADY_Z_MAXITER`) and a warm Q-step."""
+    from .solver import eta_of, outer_iteration, warm_q_config
+
+    state.Z = _steady_Z(result, index, allowed)
+    state.etas = eta_of(state.Z)
+    state.Z_init = state.Z.copy()
+    state.proposal_scores = np.asarray(result.parts[index].eta, dtype=np.float64)[None]
+    reporter.emit("solver", outer=0, eta=state.etas.astype(np.float32), message="initialised")
+    z_cfg = dataclasses.replace(cfg, z_maxiter=min(cfg.z_maxiter, STEADY_Z_MAXITER))
+    p = problem
+    outer_iteration(
+        state, p.A, p.G, z_cfg, warm_q_config(cfg), p.regularizers, p.segmentation, reporter,
+        1, 1, relocalise=False,
+    )  # fmt: skip
+
+
+def _solve_changed(state, result, index, cfg, problem, reporter, reset, same_data) -> None:
+    """The part's data changed (pins, hints, config) or it is reset: its initial region (the
+    current one, or its proposal), a Q-step, then :data:`WARM_OUTER` (reset:
+    ``solver.max_outer``) outer iterations with re-localisation."""
+    from .proposals import propose_regions
+    from .relocalise import masks_to_Z, pinned_masks, pinned_proposal_Z
+    from .solver import eta_of, outer_iteration, q_step, warm_q_config
+
+    full_n, part_n = state.full, state.parts[0]
+    if reset:
+        g, f = state.descriptors
+        _, scores = propose_regions(
+            full_n, [part_n], g, [f[0]], state.evals_full, state.evecs_full,
+            knn=cfg.proposal_knn, heat_t=cfg.proposal_heat_t, joint=cfg.joint,
+        )  # fmt: skip
+    else:
+        scores = np.asarray(result.parts[index].eta, dtype=np.float64)[None]
+    state.proposal_scores = np.asarray(scores, dtype=np.float64)
+    reach = state.pins.reach_masks(full_n, [part_n]) if state.pins else [None]
+    areas = np.array([part_n.area])
+    state.Z = masks_to_Z(pinned_masks(state, scores, reach, areas, cfg.joint), cfg.init_z)
+    if state.pins:
+        state.Z = pinned_proposal_Z(state, cfg)
+    state.etas = eta_of(state.Z)
+    state.Z_init = state.Z.copy()
+    q_cfg = warm_q_config(cfg)
+    q_energy = float("nan")
+    p = problem
+    if reset or not same_data:  # a warm Q with the same data needs no fit before the loop
+        q_energy = q_step(state, p.A, p.G, cfg if reset else q_cfg, reporter, outer=0)
+    reporter.emit(
+        "solver",
+        outer=0,
+        eta=state.etas.astype(np.float32),
+        energies={"q": q_energy},
+        message="initialised",
+    )
+    n_outer = cfg.max_outer if reset else min(cfg.max_outer, WARM_OUTER)
+    for outer in range(1, n_outer + 1):
+        outer_iteration(
+            state, p.A, p.G, cfg, q_cfg, p.regularizers, p.segmentation, reporter, outer, n_outer
         )
-        same_pins = {p for p in pins if p.part == index} == {
-            p for p in result.pins if p.part == index
-        }
-        q_energy = float("nan")
-        if reset or not same_pins:  # a warm Q with the same data needs no fit before the loop
-            first_cfg = cfg if reset or cfg.q_maxiter_warm <= 0 else warm_cfg
-            q_energy = _q_step(state, A, g_data, first_cfg, reporter, outer=0)
-        reporter.emit(
-            "solver",
-            outer=0,
-            eta=state.etas.astype(np.float32),
-            energies={"q": q_energy},
-            message="initialised",
-        )
-        step_cfg = warm_cfg if cfg.q_maxiter_warm > 0 else cfg
-        n_outer = cfg.max_outer if reset else min(cfg.max_outer, WARM_OUTER)
-        for outer in range(1, n_outer + 1):
-            if cfg.relocalise:
-                state.Z = relocalised_Z(state, cfg, cancel=reporter.cancelled)
-                state.etas = eta_of(state.Z)
-            terms = _z_step(state, A, g_data, cfg, regularizers, segmentation, reporter, outer)
-            last = outer == n_outer and not cfg.final_q_step
-            terms["q"] = (
-                float("nan") if last else _q_step(state, A, g_data, step_cfg, reporter, outer)
-            )
-            state.energy_history.append(terms)
-            reporter.emit(
-                "solver",
-                outer=outer,
-                eta=state.etas.astype(np.float32),
-                energies=dict(terms),
-                message=f"outer iteration {outer}/{n_outer}",
-            )
-        state.p2p, state.C = final_maps(state)
-        t2 = time.perf_counter()
-        p2p = refine(state, config.refine, reporter)[0]
-        t3 = time.perf_counter()
-        confidence, signals = part_confidences(state, [p2p])[0]
-    t4 = time.perf_counter()
-    part = parts[index]
+
+
+def _rematched_result(result, index: int, part: Shape, state, p2p, confidence):
+    """``result`` with part ``index`` replaced by the one-part state's (the other parts'
+    ``PartResult`` objects kept), ``η_0`` changed on the allowed vertices only."""
+    from .pipeline import MatchResult, PartResult
+
     new_parts = list(result.parts)
     new_parts[index] = PartResult(
         name=part.name,
@@ -427,39 +541,19 @@ def rematch_part(
         C=state.C[0],
         Q=state.Q[0],
         r=int(state.r[0]),
-        confidence=confidence,
-        confidence_signals=signals,
+        confidence=confidence[0],
+        confidence_signals=confidence[1],
     )
+    allowed = state.allowed[0]
     eta_null = np.where(allowed, state.etas[0], result.eta_null).astype(np.float32)
     etas = np.vstack([eta_null[None]] + [p.eta[None] for p in new_parts])
-    used_pins = [p for p in result.pins if p.part != index] + [p for p in pins if p.part == index]
-    out = MatchResult(
+    return MatchResult(
         parts=new_parts,
         eta_null=eta_null,
         labels=np.argmax(etas, axis=0).astype(np.int64),
         energies=state.energy_history,
-        timings={
-            "setup": t1 - t0,
-            "solver": t2 - t0,
-            "refine": t3 - t2,
-            "confidence": t4 - t3,
-            "total": t4 - t0,
-        },
-        config=config,
         scale=state.scale,
-        pins=used_pins,
     )
-    if warm is not None:
-        out.warm_start = _updated_warm(warm, state, index, parts, cfg.descriptors)
-    reporter.emit(
-        "done",  # one-part arrays, expanded to the whole problem's like every snapshot
-        outer=len(state.energy_history),
-        eta=state.etas.astype(np.float32),
-        p2p=[p2p.copy()],
-        message="finished",
-    )
-    log.debug("re-matched part %d (%s) in %.2f s", index + 1, "reset" if reset else "warm", t4 - t0)
-    return out
 
 
 def _updated_warm(warm: WarmStart, state, index: int, parts, descriptor_config) -> WarmStart:

@@ -19,9 +19,9 @@ Schedule (:class:`~spfc_core.config.SolverConfig`)
 
 Why re-localise: from a binary start the z-step barely moves the labels (the Mumford–Shah
 term is a barrier at η = ½ and the data-term gradient is weak), so the labels come from the
-images of the maps, as PFM restarts its v-step from the transported indicator. The
-measurements are in BENCHMARKS.md, sections "Localisation" and "Why R_part is neutral in the
-z-step".
+images of the maps, as PFM restarts its v-step from the transported indicator
+(:mod:`spfc_core.relocalise`). The measurements are in BENCHMARKS.md, sections
+"Localisation" and "Why R_part is neutral in the z-step".
 """
 
 from __future__ import annotations
@@ -50,6 +50,7 @@ from .madmm import solve_q
 from .mesh import Shape, normalize_together
 from .pins import PinSet
 from .progress import Reporter
+from .relocalise import masks_to_Z, pinned_proposal_Z, relocalised_Z
 
 log = logging.getLogger(__name__)
 
@@ -225,26 +226,6 @@ class ZStep:
         return total, grad.ravel()
 
 
-def _masks_to_Z(masks: NDArray, z0: float) -> NDArray:
-    """(m, n) part masks → Z (m + 1, n) with ±z0, row 0 = null (covered by no part)."""
-    null = ~masks.any(axis=0)
-    onehot = np.vstack([null[None], masks])
-    return np.where(onehot, z0, -z0).astype(np.float64)
-
-
-def _masks_to_soft_Z(masks: NDArray, z0: float) -> NDArray:
-    """(m, n) part masks → Z (m + 1, n): the vertex's own row at ``+z0``, the other ``m`` rows
-    share the rest, ``η = (1 − η(z0)) / m`` each, so that Σ_i η_i = 1 (partition of unity).
-
-    ``±z0`` for small ``z0`` would start far from the partition constraint (Σ η = 1.7 at
-    ``z0 = 0.3`` with 4 rows), and its penalty then pulls every row below ½.
-    """
-    null = ~masks.any(axis=0)
-    onehot = np.vstack([null[None], masks])
-    others = (1.0 - float(eta_of(np.array([z0]))[0])) / (onehot.shape[0] - 1)
-    return np.where(onehot, z0, float(z_of(np.array([others]))[0])).astype(np.float64)
-
-
 def _dirichlet_spectrum(part: Shape, k: int) -> NDArray | None:
     """The part's first ``k`` Dirichlet eigenvalues, or None where they are not defined (no
     boundary, too few interior vertices)."""
@@ -283,7 +264,7 @@ def proposal_Z(
         scores = np.array(placed)
         state.proposal_scores = scores
         masks = regions_from_scores(scores, areas, state.full.mass, joint=cfg.joint)
-        return _masks_to_Z(masks, cfg.init_z)
+        return masks_to_Z(masks, cfg.init_z)
     spectra: list[NDArray | None] = []
     if select:
         spectra = [_dirichlet_spectrum(p, cfg.proposal_select_k) for p in state.parts]
@@ -338,7 +319,7 @@ def proposal_Z(
             if dropped:
                 masks = regions_from_scores(scores, areas, state.full.mass, joint=cfg.joint)
     state.proposal_scores = scores
-    return _masks_to_Z(masks, cfg.init_z)
+    return masks_to_Z(masks, cfg.init_z)
 
 
 def _geodesic_placements(
@@ -380,153 +361,6 @@ def _geodesic_placements(
     return out
 
 
-def _pinned_masks(
-    state: SolverState,
-    scores: NDArray,
-    reach: list[NDArray | None],
-    areas: NDArray,
-    joint: bool,
-) -> NDArray:
-    """Regions from scores where a pinned part's scores stay within its pins' reach and its
-    pinned full vertices belong to it (:mod:`spfc_core.pins`)."""
-    from .proposals import regions_from_scores
-
-    pins, hints = state.pins, state.hints
-    scores = np.array(scores, dtype=np.float64)
-    for i, mask in enumerate(reach):
-        if mask is not None:
-            scores[i] = np.where(mask, scores[i], 0.0)
-    if hints:
-        scores = hints.restrict_scores(scores, hints.reach_masks(state.full, state.parts))
-    for i, mask in enumerate(state.allowed):
-        if mask is not None:
-            scores[i] = np.where(mask, scores[i], 0.0)
-    masks = regions_from_scores(scores, areas, state.full.mass, joint=joint)
-    for i, mask in enumerate(state.allowed):
-        if mask is not None:
-            masks[i] &= mask
-    if pins:
-        for i, t in enumerate(pins.targets):
-            masks[:, t] = False
-            masks[i, t] = True
-    return hints.impose(masks) if hints else masks
-
-
-def pinned_proposal_Z(state: SolverState, cfg: SolverConfig) -> NDArray:
-    """Initial Z with the pins: a part with at least ``LANDMARK_PROPOSAL_PINS`` pins starts
-    from the density of its landmark map (:meth:`spfc_core.pins.PinSet.landmark_maps`), one
-    with fewer from its proposal (``state.proposal_scores``); pinned parts stay within their
-    pins' reach, and unpinned parts compete for the rest."""
-    from .pins import LANDMARK_PROPOSAL_PINS
-    from .proposals import map_density
-
-    pins = state.pins
-    full = state.full
-    maps = pins.landmark_maps(full, state.parts)
-    reach = pins.reach_masks(full, state.parts)
-    scores = np.array(state.proposal_scores, dtype=np.float64)
-    for i, m in enumerate(maps):
-        if m is not None and len(pins.rows[i]) >= LANDMARK_PROPOSAL_PINS:
-            density = map_density(
-                full, state.parts[i], m, state.evals_full, state.evecs_full, cfg.proposal_heat_t
-            )
-            # a piece without a pin (m = −1 there) keeps its share of the proposal
-            scores[i] = density if np.all(m >= 0) else np.maximum(density, scores[i])
-    state.proposal_scores = scores
-    masks = _pinned_masks(state, scores, reach, np.array([p.area for p in state.parts]), cfg.joint)
-    return _masks_to_Z(masks, cfg.init_z)
-
-
-def relocalised_Z(state: SolverState, cfg: SolverConfig, cancel=None) -> NDArray:
-    """Z from the image of the current point maps (PFM re-initialises its v-step from the
-    indicator transported by the current map; this is the sharp, point-map version): every
-    part's nearest-neighbour map into its current region grown by ``reloc_rings``, its
-    heat-smoothed image density, then the same competitive assignment as the proposals."""
-    from .proposals import map_density
-
-    full = state.full
-    pins = state.pins
-    reach = pins.reach_masks(full, state.parts) if pins else [None] * len(state.parts)
-    hints = state.hints
-    scores = []
-    for i, part in enumerate(state.parts):
-        region = full.grow(state.etas[i + 1] > 0.5, cfg.reloc_rings)
-        if reach[i] is not None:
-            region &= reach[i]
-            region[pins.targets[i]] = True
-        if hints:
-            region = hints.target(i, region, full, state.parts)
-        if i < len(state.allowed) and state.allowed[i] is not None:
-            region &= state.allowed[i]
-            if pins:
-                region[pins.targets[i]] = True
-        if region.sum() < 3:
-            region = None
-        p2p = pointmap_from_q(
-            state.Q[i], state.evecs_parts[i], state.evecs_full, state.r[i], target_mask=region
-        )
-        if pins:
-            p2p[pins.rows[i]] = pins.targets[i]
-        if cfg.reloc_zoomout:
-            p2p = _upsampled_map(state, i, p2p, region, cfg, cancel)
-        scores.append(
-            map_density(full, part, p2p, state.evals_full, state.evecs_full, cfg.reloc_heat_t)
-        )
-    scores = np.array(scores)
-    if state.proposal_scores is not None:
-        # placed parts keep part of their placement density; the others mix in their votes
-        placed = [
-            (i < len(state.proposal_placements) and state.proposal_placements[i] is not None)
-            or (pins is not None and len(pins.rows[i]) > 0)
-            or (hints is not None and hints.has(i))
-            for i in range(len(state.parts))
-        ]
-        w = np.where(placed, cfg.reloc_blend_placed, cfg.reloc_blend)[:, None]
-        if np.any(w > 0):
-            scores = (1.0 - w) * scores + w * state.proposal_scores
-    masks = _pinned_masks(state, scores, reach, np.array([p.area for p in state.parts]), cfg.joint)
-    if cfg.reloc_z > 0:
-        return _masks_to_soft_Z(masks, cfg.reloc_z)
-    return _masks_to_Z(masks, cfg.init_z)
-
-
-def _upsampled_map(
-    state: SolverState,
-    i: int,
-    p2p: NDArray,
-    region: NDArray | None,
-    cfg: SolverConfig,
-    cancel=None,
-) -> NDArray:
-    """A light, subsampled partial ZoomOut of part ``i``'s map up to ``k_end = r_i`` (the
-    nearest neighbour in the r_i-dimensional Q basis is noisy near the part's boundary)."""
-    from .zoomout import ZoomOutConfig, zoomout
-
-    zcfg = ZoomOutConfig(
-        k0=min(10, state.r[i]),
-        k_end=state.r[i],
-        step=cfg.reloc_zoomout_step,
-        n_final_full=1,
-        n_extra_final=0,
-        seed=cfg.seed,
-    )
-    part = state.parts[i]
-    res = zoomout(
-        state.evecs_parts[i],
-        part.mass,
-        state.evecs_full,
-        state.full.mass,
-        init_p2p=p2p,
-        r=state.r[i],
-        k=state.evecs_full.shape[1],
-        config=zcfg,
-        target_mask=region,
-        evals_part=state.evals_parts[i],
-        cancel=cancel,
-    )
-    return res.p2p
-
-
 def _initial_Z(state: SolverState, A: list[NDArray], init: str) -> NDArray:
     """Initial indicators (see :class:`~spfc_core.config.SolverConfig.init`)."""
     n = state.full.n_vertices
@@ -544,7 +378,7 @@ def _initial_Z(state: SolverState, A: list[NDArray], init: str) -> NDArray:
     return z_of(etas)
 
 
-def _q_step(state: SolverState, A, G, cfg: SolverConfig, reporter: Reporter, outer: int) -> float:
+def q_step(state: SolverState, A, G, cfg: SolverConfig, reporter: Reporter, outer: int) -> float:
     """``G``: the full shape's descriptors, or one array per part (with the pins' landmarks)."""
     total = 0.0
     for i in range(len(state.parts)):
@@ -576,7 +410,7 @@ def _q_step(state: SolverState, A, G, cfg: SolverConfig, reporter: Reporter, out
     return total
 
 
-def _z_step(
+def z_step(
     state: SolverState,
     A,
     G,
@@ -586,6 +420,9 @@ def _z_step(
     reporter: Reporter,
     outer: int,
 ) -> dict:
+    """The joint z-step (L-BFGS-B, ``cfg.z_maxiter`` iterations) from ``state.Z``, in place;
+    a part's row is held at ``-Z_MAX`` outside its ``state.allowed`` mask. Returns its terms
+    at the accepted point, with ``z_iterations``, ``z_evaluations`` and ``z_label_changes``."""
     data_terms = [
         EtaDataTerm(
             state.Q[i],
@@ -651,6 +488,81 @@ def _z_step(
         res.message,
     )
     return out
+
+
+def warm_q_config(cfg: SolverConfig) -> SolverConfig:
+    """``cfg`` with the warm-started Q-step's budget (``q_maxiter_warm`` MADMM iterations;
+    ``cfg`` itself when that is 0)."""
+    if cfg.q_maxiter_warm <= 0:
+        return cfg
+    import dataclasses
+
+    data = dataclasses.replace(
+        cfg.data,
+        max_outer=cfg.q_maxiter_warm,
+        min_outer=min(cfg.data.min_outer, cfg.q_maxiter_warm),
+    )
+    return dataclasses.replace(cfg, data=data)
+
+
+def outer_iteration(
+    state: SolverState,
+    A: list[NDArray],
+    G,
+    cfg: SolverConfig,
+    q_cfg: SolverConfig,
+    regularizers,
+    segmentation,
+    reporter: Reporter,
+    outer: int,
+    n_outer: int,
+    relocalise: bool = True,
+) -> dict:
+    """One outer iteration of Algorithm 1, in place: the re-localisation (``cfg.relocalise``
+    and ``relocalise``), the z-step (``cfg.z_maxiter``), the Q-step (``q_cfg``; none in the
+    last iteration without ``cfg.final_q_step``), the energies appended to
+    ``state.energy_history``, the timings and a ``"solver"`` snapshot.
+
+    Parameters
+    ----------
+    A : list of (r_i, d) ndarray
+        The parts' descriptor coefficients.
+    G : (n, d) ndarray or list of (n, d) ndarray
+        The full shape's descriptors (one array per part with the pins' landmarks).
+    outer, n_outer : int
+        This iteration (1-based) and the number planned (for the snapshot's message).
+
+    Returns
+    -------
+    dict
+        The z-step's terms with ``"q"`` (the Q-step's energy, NaN when skipped) and
+        ``"total"``.
+    """
+    tz = time.perf_counter()
+    if cfg.relocalise and relocalise:
+        state.Z = relocalised_Z(state, cfg, cancel=reporter.cancelled)
+        state.etas = eta_of(state.Z)
+    terms = z_step(state, A, G, cfg, regularizers, segmentation, reporter, outer)
+    tq = time.perf_counter()
+    state.timings["z_step"] = state.timings.get("z_step", 0.0) + (tq - tz)
+    if outer == n_outer and not cfg.final_q_step:
+        q_energy = float("nan")
+    else:
+        q_energy = q_step(state, A, G, q_cfg, reporter, outer)
+    state.timings["q_step"] = state.timings.get("q_step", 0.0) + (time.perf_counter() - tq)
+    terms["q"] = q_energy
+    terms["total"] = (
+        terms["z_total"] - terms["data"] + (q_energy if np.isfinite(q_energy) else terms["data"])
+    )
+    state.energy_history.append(terms)
+    reporter.emit(
+        "solver",
+        outer=outer,
+        eta=state.etas.astype(np.float32),
+        energies=dict(terms),
+        message=f"outer iteration {outer}/{n_outer}",
+    )
+    return terms
 
 
 def solve(
@@ -753,11 +665,11 @@ def solve(
             state.Z = hinted_proposal_Z(state, G, F, cfg, check=reporter.check)
         state.etas = eta_of(state.Z)
         state.timings["proposal"] = time.perf_counter() - t1
-        q_energy = _q_step(state, A, G_data, cfg, reporter, outer=0)
+        q_energy = q_step(state, A, G_data, cfg, reporter, outer=0)
     else:
         state.etas = np.ones((len(parts_n) + 1, n))
         state.Z = z_of(state.etas)
-        q_energy = _q_step(state, A, G_data, cfg, reporter, outer=0)
+        q_energy = q_step(state, A, G_data, cfg, reporter, outer=0)
         state.Z = _initial_Z(state, A, cfg.init)
         state.etas = eta_of(state.Z)
     state.timings["q_step"] = state.timings.get("q_step", 0.0) + (time.perf_counter() - t1)
@@ -770,46 +682,12 @@ def solve(
         message="initialised",
     )
     prev = np.inf
-    warm_cfg = cfg
-    if cfg.q_maxiter_warm > 0:
-        import dataclasses
-
-        warm_cfg = dataclasses.replace(
-            cfg,
-            data=dataclasses.replace(
-                cfg.data,
-                max_outer=cfg.q_maxiter_warm,
-                min_outer=min(cfg.data.min_outer, cfg.q_maxiter_warm),
-            ),
-        )
+    q_cfg = warm_q_config(cfg)
     for outer in range(1, cfg.max_outer + 1):
-        tz = time.perf_counter()
-        if cfg.relocalise:
-            state.Z = relocalised_Z(state, cfg, cancel=reporter.cancelled)
-            state.etas = eta_of(state.Z)
-        terms = _z_step(state, A, G_data, cfg, regularizers, segmentation, reporter, outer)
-        tq = time.perf_counter()
-        state.timings["z_step"] = state.timings.get("z_step", 0.0) + (tq - tz)
-        if outer == cfg.max_outer and not cfg.final_q_step:
-            q_energy = float("nan")
-        else:
-            q_energy = _q_step(state, A, G_data, warm_cfg, reporter, outer)
-        state.timings["q_step"] += time.perf_counter() - tq
-        terms["q"] = q_energy
-        total = (
-            terms["z_total"]
-            - terms["data"]
-            + (q_energy if np.isfinite(q_energy) else terms["data"])
+        terms = outer_iteration(
+            state, A, G_data, cfg, q_cfg, regularizers, segmentation, reporter, outer, cfg.max_outer
         )
-        terms["total"] = total
-        state.energy_history.append(terms)
-        reporter.emit(
-            "solver",
-            outer=outer,
-            eta=state.etas.astype(np.float32),
-            energies=dict(terms),
-            message=f"outer iteration {outer}/{cfg.max_outer}",
-        )
+        total = terms["total"]
         if np.isfinite(prev) and prev - total < cfg.tol * max(abs(prev), 1e-12):
             break
         prev = total
@@ -848,4 +726,16 @@ def final_maps(state: SolverState) -> tuple[list[NDArray], list[NDArray]]:
     return maps, fmaps
 
 
-__all__ = ["SolverState", "ZStep", "solve", "eta_of", "z_of", "Cancelled"]
+__all__ = [
+    "Cancelled",
+    "SolverState",
+    "ZStep",
+    "eta_of",
+    "final_maps",
+    "outer_iteration",
+    "q_step",
+    "solve",
+    "warm_q_config",
+    "z_of",
+    "z_step",
+]
