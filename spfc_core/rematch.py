@@ -1,30 +1,41 @@
 """Re-match one part of a finished match, the other parts fixed as context.
 
-When one part came out wrong (or the user pinned it, replaced its mesh or changed the
-config), :func:`rematch_part` re-solves that part alone and keeps every other part's result
-as it was. The fixed parts' regions stay occupied: the changed part's region is chosen among
-the full-shape vertices that no fixed part claims (``{η_j > ½}`` for every ``j ≠ i``; the
-changed part's own pinned full vertices are always allowed). The stages are the pipeline's,
-on a one-part :class:`~spfc_core.solver.SolverState` whose ``allowed`` mask bounds the
-relocalisation, the region assignment and the z-step:
+When one part came out wrong (or the user pinned it, brushed a hint, replaced its mesh or
+changed the config), :func:`rematch_part` re-solves that part alone and keeps every other
+part's result as it was. The fixed parts' regions stay occupied: the changed part's region is
+chosen among the full-shape vertices that no fixed part claims (``{η_j > ½}`` for every
+``j ≠ i``, and the other parts' "here" hints; the changed part's own pinned and hinted full
+vertices are always allowed). The stages are the pipeline's, on a one-part
+:class:`~spfc_core.solver.SolverState` whose ``allowed`` mask bounds the relocalisation, the
+region assignment and the z-step. Three cases:
 
-1. initial region: the part's current region ``{η_i > ½}`` within the allowed vertices
-   (*warm*), or its descriptor-vote proposal there (*reset*: its mesh changed, or less than
-   :data:`WARM_MIN_AREA` of its area is left of its current region); with
-   pins, the pinned proposal (:func:`~spfc_core.solver.pinned_proposal_Z`);
-2. Q-step (MADMM) from the current ``Q_i`` (warm, ``q_maxiter_warm`` iterations; skipped
-   when the part's pins are those its result used: the data did not change) or from the
-   identity (reset, the full budget);
-3. :data:`WARM_OUTER` (warm) or ``solver.max_outer`` (reset) times: relocalisation, z-step of
-   the part and the null row, Q-step;
-4. the configured refinement (:mod:`spfc_core.refine`) of the part, its confidence.
+*steady* (the part's mesh, pins, hints and the config are those of its result, and the
+fixed parts claim at most :data:`STEADY_MAX_LOST` of its region): the solver continues from
+the previous indicators ``z_i = z(η_i)`` (soft, no re-localisation) with one z-step of
+:data:`WARM_Z_MAXITER` iterations and a warm Q-step; when the region keeps an IoU of
+:data:`STEADY_REFINE_IOU` the previous point map is polished
+(:func:`~spfc_core.refine.polish_map`: ZoomOut at its final size) instead of a whole
+refinement. A re-match with nothing changed is so (nearly) a fixed point;
 
-What is warm-started: the region indicator ``z_i`` and the basis change ``Q_i`` (hence the
-functional map ``C_i``) of the previous result, and, from a :class:`WarmStart` that
-:func:`spfc_core.pipeline.match` keeps (``keep_warm_start=True``), the normalised shapes
-with their eigenpairs and the descriptors, so nothing is decomposed again. What is reset
-when the part's mesh changed: its eigenpairs, descriptors, ``Q_i`` (identity) and region
-(proposal). A changed ``solver.k`` or descriptor config recomputes what depends on it.
+*warm* (pins, hints or the config changed): the part's current region ``{η_i > ½}`` within
+the allowed vertices (with pins, the pinned proposal,
+:func:`~spfc_core.relocalise.pinned_proposal_Z`), a Q-step from the current ``Q_i``
+(``q_maxiter_warm`` iterations), :data:`WARM_OUTER` outer iterations (re-localisation, a
+:data:`WARM_Z_MAXITER` z-step, Q-step), the configured refinement; with the part's pins
+unchanged the polished previous map is a second start, the one with the lower
+orientation-step energy kept;
+
+*reset* (its mesh changed, or less than :data:`WARM_MIN_AREA` of its area is left of its
+current region): its descriptor-vote proposal, a Q-step from the identity (the full budget),
+``solver.max_outer`` outer iterations, the configured refinement.
+
+Then the part's confidence. What is warm-started: the region indicator ``z_i`` and the basis
+change ``Q_i`` (hence the functional map ``C_i``) of the previous result, and, from a
+:class:`WarmStart` that :func:`spfc_core.pipeline.match` keeps (``keep_warm_start=True``),
+the normalised shapes with their eigenpairs and the descriptors, so nothing is decomposed
+again. What is reset when the part's mesh changed: its eigenpairs, descriptors, ``Q_i``
+(identity) and region (proposal). A changed ``solver.k`` or descriptor config recomputes
+what depends on it.
 
 The other parts' :class:`~spfc_core.pipeline.PartResult` objects are kept as they are (the
 same objects); the progress snapshots carry the whole problem's ``η`` and maps (the fixed
@@ -53,14 +64,14 @@ from .progress import CancelLike, Reporter, Snapshot
 
 log = logging.getLogger(__name__)
 
-#: Outer iterations of a warm-started re-match (a reset one runs ``solver.max_outer``): the
-#: warm region and Q already are a converged solver state, one more relocalisation, z-step
-#: and Q-step take in the change (pins, config).
+#: Outer iterations of a warm re-match (a reset one runs ``solver.max_outer``): the warm
+#: region and Q already are a converged solver state, one more relocalisation, z-step and
+#: Q-step take in the change (pins, hints, config).
 WARM_OUTER = 1
-#: z-step iterations of a *steady* re-match (the part's mesh, pins, hints and the config
-#: those of its result; its region kept off the fixed parts): it continues from the
-#: previous indicators, without re-localisation (``solver.z_maxiter`` is an upper bound).
-STEADY_Z_MAXITER = 5
+#: z-step iterations of a warm re-match (a reset one runs ``solver.z_maxiter``, an upper
+#: bound of this too): from a warm region the z-step of the demo's re-matches changed no
+#: label in 20 iterations, it only smooths the indicator the Q-step weights by.
+WARM_Z_MAXITER = 5
 #: A steady re-match whose region keeps at least this IoU (by area) with the previous one
 #: polishes the previous point map (:func:`spfc_core.refine.polish_map`) instead of the
 #: full refinement from the solver's map.
@@ -278,6 +289,20 @@ def _region_iou(a: NDArray, b: NDArray, mass: NDArray) -> float:
     return float(mass[a & b].sum()) / union if union > 0 else 1.0
 
 
+def _lower_energy(state, refined: NDArray, polished: NDArray) -> NDArray:
+    """Of the refined map and the polished previous map of the one-part state, the one with
+    the lower orientation-step energy (:func:`spfc_core.orientation.map_energy`: descriptor
+    residual + orientation), as the refinement ranks its placement start: the refinement
+    from a moved solver map can land in a near-symmetric part's mirrored basin."""
+    from .orientation import map_energy
+
+    e_refined, e_polished = map_energy(state, 0, refined), map_energy(state, 0, polished)
+    if e_refined is None or e_polished is None:
+        return refined
+    log.debug("re-match: refined map energy %.4f, previous map %.4f", e_refined, e_polished)
+    return polished if e_polished < e_refined else refined
+
+
 def _part_hints(hints: Sequence[Hint], index: int) -> set[Hint]:
     """The hints that bear on part ``index``: its "here" hints and every "no part" hint."""
     return {h for h in hints if h.part is None or h.part == index}
@@ -323,8 +348,9 @@ def rematch_part(
     hints : sequence of Hint (or (part, full_vertex, kind)), optional
         Every current region hint (file vertex order; checked against the whole problem, as
         :func:`spfc_core.pipeline.match` does): part ``index``'s "here" hints and the "no
-        part" hints bind the re-matched part; the other parts' "here" vertices stay off its
-        region.
+        part" hints bind the re-matched part (its "here" vertices are allowed even on a fixed
+        part's region, as its pinned vertices are); the other parts' "here" vertices stay off
+        its region.
 
     Returns
     -------
@@ -357,13 +383,15 @@ def rematch_part(
     warm = warm if warm is not None else getattr(result, "warm_start", None)
     cfg = config.solver
     allowed = available_region(result, index)
-    if hint_set:  # the other parts' "here" vertices are theirs
+    if hint_set:  # the other parts' "here" vertices are theirs, the part's own its
         allowed &= ~np.delete(hint_set.here, index, axis=0).any(axis=0)
+        allowed |= hint_set.here[index]
     if pin_set:
         allowed[pin_set.targets[index]] = True
+    same_pins = {p for p in pins if p.part == index} == {p for p in result.pins if p.part == index}
     same_data = (
-        config == result.config
-        and {p for p in pins if p.part == index} == {p for p in result.pins if p.part == index}
+        same_pins
+        and config == result.config
         and _part_hints(hints, index) == _part_hints(getattr(result, "hints", []), index)
     )
     reporter = Reporter(_expander(result, index, allowed, callback) if callback else None, cancel)
@@ -391,11 +419,14 @@ def rematch_part(
         state.p2p, state.C = final_maps(state)
         t2 = time.perf_counter()
         iou = _region_iou(region_before, state.etas[1] > 0.5, state.full.mass)
+        previous = np.asarray(result.parts[index].p2p)
         if steady and iou >= STEADY_REFINE_IOU:
             # the data and the region barely changed: polish the previous map, in its basin
-            p2p = polish_map(state, 0, result.parts[index].p2p, config.refine, reporter)
+            p2p = polish_map(state, 0, previous, config.refine, reporter)
         else:
             p2p = refine(state, config.refine, reporter)[0]
+            if not reset and same_pins:  # the previous map, polished, is a second start
+                p2p = _lower_energy(state, p2p, polish_map(state, 0, previous, config.refine))
         t3 = time.perf_counter()
         confidence, signals = part_confidences(state, [p2p])[0]
     t4 = time.perf_counter()
@@ -467,7 +498,7 @@ class _PartProblem:
 
 def _solve_steady(state, result, index, allowed, cfg, problem: _PartProblem, reporter) -> None:
     """The part's data are those of its result: from its previous indicators (soft, no
-    re-localisation) one short z-step (:data:`STEADY_Z_MAXITER`) and a warm Q-step."""
+    re-localisation) one short z-step (:data:`WARM_Z_MAXITER`) and a warm Q-step."""
     from .solver import eta_of, outer_iteration, warm_q_config
 
     state.Z = _steady_Z(result, index, allowed)
@@ -475,7 +506,7 @@ def _solve_steady(state, result, index, allowed, cfg, problem: _PartProblem, rep
     state.Z_init = state.Z.copy()
     state.proposal_scores = np.asarray(result.parts[index].eta, dtype=np.float64)[None]
     reporter.emit("solver", outer=0, eta=state.etas.astype(np.float32), message="initialised")
-    z_cfg = dataclasses.replace(cfg, z_maxiter=min(cfg.z_maxiter, STEADY_Z_MAXITER))
+    z_cfg = dataclasses.replace(cfg, z_maxiter=min(cfg.z_maxiter, WARM_Z_MAXITER))
     p = problem
     outer_iteration(
         state, p.A, p.G, z_cfg, warm_q_config(cfg), p.regularizers, p.segmentation, reporter,
@@ -486,7 +517,8 @@ def _solve_steady(state, result, index, allowed, cfg, problem: _PartProblem, rep
 def _solve_changed(state, result, index, cfg, problem, reporter, reset, same_data) -> None:
     """The part's data changed (pins, hints, config) or it is reset: its initial region (the
     current one, or its proposal), a Q-step, then :data:`WARM_OUTER` (reset:
-    ``solver.max_outer``) outer iterations with re-localisation."""
+    ``solver.max_outer``) outer iterations with re-localisation (warm: a
+    :data:`WARM_Z_MAXITER` z-step)."""
     from .proposals import propose_regions
     from .relocalise import masks_to_Z, pinned_masks, pinned_proposal_Z
     from .solver import eta_of, outer_iteration, q_step, warm_q_config
@@ -521,9 +553,10 @@ def _solve_changed(state, result, index, cfg, problem, reporter, reset, same_dat
         message="initialised",
     )
     n_outer = cfg.max_outer if reset else min(cfg.max_outer, WARM_OUTER)
+    z_cfg = cfg if reset else dataclasses.replace(cfg, z_maxiter=min(cfg.z_maxiter, WARM_Z_MAXITER))
     for outer in range(1, n_outer + 1):
         outer_iteration(
-            state, p.A, p.G, cfg, q_cfg, p.regularizers, p.segmentation, reporter, outer, n_outer
+            state, p.A, p.G, z_cfg, q_cfg, p.regularizers, p.segmentation, reporter, outer, n_outer
         )
 
 

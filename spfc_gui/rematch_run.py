@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from spfc_core import Cancelled, Shape
+from spfc_core import Shape
 from spfc_core.config import MatchConfig
 from spfc_core.datasets import GroundTruth
 from spfc_core.pipeline import MatchResult
@@ -81,18 +81,24 @@ def run_rematch(
     callback: Callable[[Snapshot], Any] | None,
     cancel: threading.Event,
     pins: Sequence[Any] | None,
+    hints: Sequence[Any] | None,
     rematch: dict[str, Any],
 ):
-    """:func:`spfc_core.rematch.rematch_part`, then the evaluation when a part has ground truth.
+    """:func:`spfc_core.rematch.rematch_part`, then the evaluation when a part has ground truth
+    (:func:`~spfc_gui.solver_process.evaluated_output`, reusing the known errors).
+
+    ``pins`` and ``hints``: the session's current ones, as for
+    :func:`~spfc_gui.solver_process.run_match`.
 
     Returns
     -------
     RunOutput
         The new result (the other parts' entries unchanged) and its evaluation.
     """
+    from spfc_core.evaluate import GeodesicEvaluator
     from spfc_core.rematch import rematch_part
 
-    from .solver_process import RunOutput, evaluate_result
+    from .solver_process import evaluated_output
 
     result = rematch_part(
         full,
@@ -103,24 +109,19 @@ def run_rematch(
         pins=pins or None,
         callback=callback,
         cancel=cancel,
+        hints=hints or None,
     )
-    output = RunOutput(result=result)
-    if any(g is not None for g in gts):
-        from spfc_core.evaluate import THRESHOLDS, GeodesicEvaluator
-
-        if callback is not None:
-            callback(Snapshot(stage="evaluate", message="evaluating the re-matched part…"))
-        known = _known_errors(rematch["result"], rematch.get("evaluation") or [], gts)
-        evaluator = KnownErrors(GeodesicEvaluator(full), known)
-        output.evaluation, output.report = evaluate_result(
-            full, parts, result, gts, cancel, evaluator=evaluator
-        )
-        output.thresholds = np.asarray(THRESHOLDS, dtype=np.float64)
-    else:
-        output.evaluation = [None] * len(parts)
-    if cancel.is_set():
-        raise Cancelled("cancelled by the user")
-    return output
+    known = _known_errors(rematch["result"], rematch.get("evaluation") or [], gts)
+    return evaluated_output(
+        full,
+        parts,
+        result,
+        gts,
+        callback,
+        cancel,
+        evaluator=KnownErrors(GeodesicEvaluator(full), known),
+        message="evaluating the re-matched part…",
+    )
 
 
 __all__ = ["KnownErrors", "rematch_entry", "run_rematch"]

@@ -216,18 +216,32 @@ def run_match(
         hints=hints or None,
         keep_warm_start=True,  # a later "Match again" of one part reuses the spectra
     )
+    return evaluated_output(full, parts, result, gts, callback, cancel)
+
+
+def evaluated_output(
+    full: Shape,
+    parts: Sequence[Shape],
+    result: MatchResult,
+    gts: Sequence[GroundTruth | None],
+    callback: Callable[[Snapshot], Any] | None,
+    cancel: threading.Event,
+    evaluator=None,
+    message: str = "evaluating against the ground truth (geodesic errors, IoU)…",
+) -> RunOutput:
+    """The :class:`RunOutput` of a finished match or re-match: ``result`` with its
+    evaluation (:func:`evaluate_result`, after an ``"evaluate"`` snapshot with ``message``)
+    when a part has ground truth. Raises :class:`~spfc_core.errors.Cancelled` when
+    ``cancel`` is set, even after the evaluation."""
     output = RunOutput(result=result)
     if any(g is not None for g in gts):
         from spfc_core.evaluate import THRESHOLDS
 
         if callback is not None:
-            callback(
-                Snapshot(
-                    stage="evaluate",
-                    message="evaluating against the ground truth (geodesic errors, IoU)…",
-                )
-            )
-        output.evaluation, output.report = evaluate_result(full, parts, result, gts, cancel)
+            callback(Snapshot(stage="evaluate", message=message))
+        output.evaluation, output.report = evaluate_result(
+            full, parts, result, gts, cancel, evaluator=evaluator
+        )
         output.thresholds = np.asarray(THRESHOLDS, dtype=np.float64)
     else:
         output.evaluation = [None] * len(parts)
@@ -480,7 +494,7 @@ def child_main() -> None:
             if job.get("rematch") is not None:
                 from .rematch_run import run_rematch
 
-                output = run_rematch(*args, job["rematch"])
+                output = run_rematch(*args, job.get("hints"), job["rematch"])
             else:
                 output = run_match(*args, job.get("hints"))
         finally:

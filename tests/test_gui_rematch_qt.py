@@ -143,6 +143,29 @@ def test_rematch_changes_only_that_part_and_appends_to_the_timeline(matched):
     assert labels[-1].endswith("final result") and "re-match bottom" not in labels[-1]
 
 
+
+def test_rematch_uses_the_sessions_region_hints(matched):
+    window, outcomes, errors = matched
+    full = window.model.full
+    ids = np.asarray(window.model.gts[0].vertex_map)
+    small = ids[full.mass[ids] < np.median(full.mass[ids])][::8]  # fits in the part's area
+    here = np.zeros((2, full.n_vertices), dtype=bool)
+    here[0, small] = True
+    window.app_model.region_hints.restore(here, None)
+    try:
+        n = len(outcomes)
+        assert window.start_rematch(0)
+        _wait_end(window, outcomes, n + 1)
+        assert outcomes[-1] == "finished", errors
+        result = window.model.result
+        assert sorted(h.full_vertex for h in result.hints if h.part == 0) == sorted(
+            int(v) for v in full.to_file_index(small)
+        )
+        assert np.all(result.parts[0].eta[small] > 0.5)  # the hint holds the region there
+    finally:
+        window.app_model.region_hints.restore(None, None)
+
+
 # ---- moving pins -----------------------------------------------------------------------------
 
 

@@ -149,3 +149,52 @@ def test_rematch_refuses_bad_input(problem):
     cfg.working_vertices = 100
     with pytest.raises(InputError, match="input resolution"):
         rematch_part(full, parts, result, 0, cfg)
+
+
+def test_a_rematch_with_nothing_changed_is_nearly_a_fixed_point(problem, monkeypatch):
+    import spfc_core.refine as refine_mod
+    import spfc_core.solver as solver
+
+    full, parts, gts = problem
+    cfg = fast_test_config()
+    result = match(full, parts, cfg, keep_warm_start=True)
+    # steady: no re-localisation, no whole refinement (the previous map is polished)
+    fail = lambda *a, **k: pytest.fail("a steady re-match re-localised or refined")  # noqa: E731
+    monkeypatch.setattr(solver, "relocalised_Z", fail)
+    monkeypatch.setattr(refine_mod, "refine", fail)
+    first = rematch_part(full, parts, result, 0, cfg)
+    second = rematch_part(full, parts, first, 0, cfg)
+    mass = full.mass
+    for before, after in ((result, first), (first, second)):
+        a, b = before.parts[0].eta > 0.5, after.parts[0].eta > 0.5
+        assert mass[a & b].sum() / mass[a | b].sum() > 0.97  # measured 1.000 both times
+        e0, e1 = (_error(full, r.parts[0].p2p, gts[0]) for r in (before, after))
+        assert abs(e1 - e0) <= 0.1 * e0 + 1e-9
+        assert after.parts[1] is before.parts[1]
+    assert second.warm_start is not None
+
+
+def test_rematch_honours_region_hints(problem):
+    from spfc_core.hints import Hint
+
+    full, parts, gts = problem
+    cfg = fast_test_config()
+    result = match(full, parts, cfg, keep_warm_start=True)
+    # "bottom is here" on some of its true vertices (small ones: the hint must fit in the
+    # part's area), "no part here" on a few others
+    small = gts[0][full.mass[gts[0]] < np.median(full.mass[gts[0]])]
+    here = [Hint(0, int(v)) for v in small[::8]]
+    none = [Hint(None, int(v)) for v in small[4::40]]
+    after = rematch_part(full, parts, result, 0, cfg, hints=here + none)
+    assert set(after.hints) == set(here + none)  # the top's result used no hint
+    assert after.parts[1] is result.parts[1]
+    eta = after.parts[0].eta
+    assert np.all(eta[[h.full_vertex for h in here]] > 0.5)
+    assert np.all(eta[[h.full_vertex for h in none]] < 0.5)
+    assert np.all(after.parts[0].p2p != -1)
+    # the top's hint keeps the bottom off those vertices
+    top_small = gts[1][full.mass[gts[1]] < np.median(full.mass[gts[1]])]
+    top_hint = [Hint(1, int(v)) for v in top_small[::30]]
+    later = rematch_part(full, parts, result, 0, cfg, hints=top_hint)
+    assert not np.any(later.parts[0].eta[[h.full_vertex for h in top_hint]] > 0.5)
+    assert later.hints == []  # the top's hint bears on the top only (its result is kept)

@@ -51,7 +51,15 @@ def start_rematch(w: MainWindow, index: int) -> bool:
         w.show_error("Cannot match again", str(exc))
         return False
     entry = rematch_entry(index, result, w.model.evaluation)
-    w.runner.start(full, parts, config, w.model.gts, w.app_model.pins.for_match(), rematch=entry)
+    w.runner.start(
+        full,
+        parts,
+        config,
+        w.model.gts,
+        w.app_model.pins.for_match(),
+        hints=w.app_model.region_hints.for_match(),
+        rematch=entry,
+    )
     w._set_running(True)
     w.run_panel.set_progress(None, STARTING_MESSAGE, f"re-matching {parts[index].name}…")
     w._live_timer.setInterval(LIVE_INTERVAL_MS)

@@ -188,7 +188,7 @@ class MatchWorker(QObject):
             if self._rematch is not None:
                 from ..rematch_run import run_rematch
 
-                output = run_rematch(*args, self._rematch)
+                output = run_rematch(*args, self._hints, self._rematch)
             else:
                 output = run_match(*args, self._hints)
         except Cancelled:
