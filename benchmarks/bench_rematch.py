@@ -3,7 +3,7 @@
 Usage::
 
     OMP_NUM_THREADS=1 python benchmarks/bench_rematch.py [--cache /tmp/demo_match.pkl]
-        [--part 1 2 3] [--repeat 1] [--fast]
+        [--part 1 2 3] [--repeat 1] [--fast] [--pins N]
 
 First the whole demo is matched once as the app does (a solver child process, the default
 config or ``--fast`` = ``fast_test_config``; its :class:`~spfc_gui.solver_process.RunOutput`,
@@ -15,6 +15,9 @@ re-matched part's final result (the ``done`` snapshot), to the end of the evalua
 the ground truth (``finished``), the child's own wall time of the re-match and its CPU
 seconds, with the load average. ``--in-process`` also times
 :func:`spfc_core.rematch.rematch_part` alone, in this process (wall and CPU seconds).
+``--pins N``: the re-matched part gets ``N`` pins from its ground truth
+(:func:`spfc_core.pins.simulate_pins`), a changed part; without, nothing changed (a steady
+re-match).
 """
 
 from __future__ import annotations
@@ -23,8 +26,12 @@ import argparse
 import os
 import pickle
 import resource
+import sys
 import time
 from pathlib import Path
+
+# this checkout's code (a worktree's too), in the solver child as well (it gets this sys.path)
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 
 def _load_or_match(cache: Path | None, fast: bool):
@@ -86,8 +93,10 @@ def main() -> None:
     ap.add_argument("--fast", action="store_true", help="fast_test_config")
     ap.add_argument("--in-process", action="store_true")
     ap.add_argument("--no-spare", action="store_true", help="start the child at the click")
+    ap.add_argument("--pins", type=int, default=0, help="pins on the re-matched part")
     args = ap.parse_args()
 
+    from spfc_core.pins import simulate_pins
     from spfc_core.rematch import rematch_part
     from spfc_gui.rematch_run import rematch_entry
     from spfc_gui.solver_process import SolverProcess, make_job
@@ -97,16 +106,22 @@ def main() -> None:
     if result.warm_start is None:
         raise SystemExit("error: the match kept no warm start")
     parts = args.part or list(range(1, len(problem.parts) + 1))
+    all_pins = simulate_pins(
+        problem.full, problem.parts, [g.vertex_map for g in problem.gts], args.pins
+    )
     print(
         f"demo: full {problem.full.n_vertices} vertices, parts "
         f"{[p.n_vertices for p in problem.parts]}; config {'fast' if args.fast else 'default'}"
     )
     for part in parts:
         i = part - 1
+        pins = [p for p in all_pins if p.part == i]
         for _ in range(args.repeat):
             before = resource.getrusage(resource.RUSAGE_CHILDREN)
             entry = rematch_entry(i, result, output.evaluation)
-            job = make_job(problem.full, problem.parts, config, problem.gts, rematch=entry)
+            job = make_job(
+                problem.full, problem.parts, config, problem.gts, pins=pins, rematch=entry
+            )
             proc = SolverProcess()
             t_click, startup_cpu = None, 0.0
             if not args.no_spare:  # as the app: a spare child spawned after the last run
@@ -123,7 +138,7 @@ def main() -> None:
             new = times["output"].result
             iou = [e.iou if e is not None else float("nan") for e in times["output"].evaluation]
             print(
-                f"part {part} ({problem.parts[i].name}): click -> final result "
+                f"part {part} ({problem.parts[i].name}, {len(pins)} pins): click -> final result "
                 f"{times['done_s']:.2f} s, -> evaluated {times['finished_s']:.2f} s; "
                 f"child wall {times['child_wall_s']:.2f} s, child CPU {cpu:.2f} s "
                 f"({times['child_cpu_s'] - times.get('startup_cpu_s', startup_cpu):.2f} s "
@@ -134,7 +149,7 @@ def main() -> None:
             )
             if args.in_process:
                 t0, c0 = time.perf_counter(), time.process_time()
-                rematch_part(problem.full, problem.parts, result, i, config)
+                rematch_part(problem.full, problem.parts, result, i, config, pins=pins)
                 print(
                     f"  in-process rematch_part: {time.perf_counter() - t0:.2f} s wall, "
                     f"{time.process_time() - c0:.2f} s CPU"
