@@ -415,7 +415,8 @@ def rematch_part(
         if steady:
             _solve_steady(state, result, index, allowed, cfg, problem, reporter)
         else:
-            _solve_changed(state, result, index, cfg, problem, reporter, reset, same_data)
+            fit_q = reset or not same_pins or config != result.config  # hints: same data
+            _solve_changed(state, result, index, cfg, problem, reporter, reset, fit_q)
         state.p2p, state.C = final_maps(state)
         t2 = time.perf_counter()
         iou = _region_iou(region_before, state.etas[1] > 0.5, state.full.mass)
@@ -514,11 +515,11 @@ def _solve_steady(state, result, index, allowed, cfg, problem: _PartProblem, rep
     )  # fmt: skip
 
 
-def _solve_changed(state, result, index, cfg, problem, reporter, reset, same_data) -> None:
+def _solve_changed(state, result, index, cfg, problem, reporter, reset, fit_q) -> None:
     """The part's data changed (pins, hints, config) or it is reset: its initial region (the
-    current one, or its proposal), a Q-step, then :data:`WARM_OUTER` (reset:
-    ``solver.max_outer``) outer iterations with re-localisation (warm: a
-    :data:`WARM_Z_MAXITER` z-step)."""
+    current one, or its proposal), a Q-step (``fit_q``: the data term changed), then
+    :data:`WARM_OUTER` (reset: ``solver.max_outer``) outer iterations with re-localisation
+    (warm: a :data:`WARM_Z_MAXITER` z-step)."""
     from .proposals import propose_regions
     from .relocalise import masks_to_Z, pinned_masks, pinned_proposal_Z
     from .solver import eta_of, outer_iteration, q_step, warm_q_config
@@ -543,7 +544,7 @@ def _solve_changed(state, result, index, cfg, problem, reporter, reset, same_dat
     q_cfg = warm_q_config(cfg)
     q_energy = float("nan")
     p = problem
-    if reset or not same_data:  # a warm Q with the same data needs no fit before the loop
+    if fit_q:  # a warm Q with the same data term (hints changed only) needs no fit here
         q_energy = q_step(state, p.A, p.G, cfg if reset else q_cfg, reporter, outer=0)
     reporter.emit(
         "solver",
