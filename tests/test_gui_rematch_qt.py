@@ -143,7 +143,6 @@ def test_rematch_changes_only_that_part_and_appends_to_the_timeline(matched):
     assert labels[-1].endswith("final result") and "re-match bottom" not in labels[-1]
 
 
-
 def test_rematch_uses_the_sessions_region_hints(matched):
     window, outcomes, errors = matched
     full = window.model.full
