@@ -94,3 +94,51 @@ def gui_display(display_available: bool) -> None:
     """Skip the requesting test when no display is available (same as ``@pytest.mark.gui``)."""
     if not display_available:
         pytest.skip(f"needs a display for real rendering: {_no_display_reason}")
+
+
+# ---- fixtures shared by the GUI test modules --------------------------------------------------
+# Qt is imported inside the fixtures: the core tests never load it through this file.
+
+
+@pytest.fixture
+def private_settings(tmp_path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Parameters and recent files go to a temporary INI file, not the user's settings.
+
+    GUI modules use it with ``pytestmark = [..., pytest.mark.usefixtures("private_settings")]``.
+    """
+    from spfc_gui._qt.params import SETTINGS_ENV
+
+    monkeypatch.setenv(SETTINGS_ENV, str(tmp_path / "settings.ini"))
+
+
+@pytest.fixture
+def small_problem(tmp_path):
+    """A full icosphere and two caps of it, written as OFF files: ``(full_path, part_paths)``."""
+    from .meshgen import icosphere, write_off
+
+    full = icosphere(subdivisions=2)
+    z = full.vertices[:, 2]
+    paths = [tmp_path / "full.off"]
+    write_off(paths[0], full.vertices, full.faces)
+    for i, mask in enumerate([z > 0.3, z < -0.3]):
+        part, _ = full.submesh(mask)
+        paths.append(tmp_path / f"part_{i}.off")
+        write_off(paths[-1], part.vertices, part.faces)
+    return paths[0], paths[1:]
+
+
+@pytest.fixture
+def small_window(qtbot, small_problem, private_settings):
+    """A shown main window holding :func:`small_problem` (no match run)."""
+    from spfc_gui._qt.main_window import MainWindow
+    from spfc_gui.components import ProblemModel, load_shapes
+
+    full_path, part_paths = small_problem
+    shapes, _ = load_shapes([full_path, *part_paths])
+    model = ProblemModel()
+    model.set_problem(shapes[0], shapes[1:])
+    w = MainWindow(model)
+    qtbot.addWidget(w)
+    with qtbot.waitExposed(w):
+        w.show()
+    return w

@@ -22,17 +22,12 @@ from spfc_gui.solver_process import SolverProcess, make_job
 
 from .meshgen import grid, icosphere
 
-pytestmark = pytest.mark.timeout(300)
+pytestmark = [pytest.mark.timeout(300), pytest.mark.usefixtures("private_settings")]
 
 START_TIMEOUT_S = 120
 """The app and its solver child start within this (a busy 2-core machine is slow)."""
 EXIT_TIMEOUT_S = 20
 """After Ctrl-C the app is gone within this (a run is cancelled, its child killed in 0.8 s)."""
-
-
-@pytest.fixture(autouse=True)
-def _private_settings(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setenv(SETTINGS_ENV, str(tmp_path / "settings.ini"))
 
 
 @pytest.fixture

@@ -21,26 +21,19 @@ from PySide6.QtWidgets import QFileDialog, QMessageBox
 from spfc_core import load_mesh
 from spfc_gui import palette
 from spfc_gui._qt.main_window import MainWindow
-from spfc_gui._qt.params import SETTINGS_ENV
 from spfc_gui._qt.views import VIEW_BACKEND_ENV, VIEW_BACKENDS
 from spfc_gui.app import build_parser, find_demo, main
 from spfc_gui.components import ProblemModel, load_shapes
 
-from .meshgen import icosphere, write_off
+from .meshgen import icosphere
 
-pytestmark = pytest.mark.timeout(180)
+pytestmark = [pytest.mark.timeout(180), pytest.mark.usefixtures("private_settings")]
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 MIN_VARIANCE = 50.0  # pixel variance (0..255 scale) of a window that shows shaded meshes
 
 
 # ---- fixtures ------------------------------------------------------------------------------
-
-
-@pytest.fixture(autouse=True)
-def _private_settings(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """Parameters and recent files go to a temporary INI file, not the user's settings."""
-    monkeypatch.setenv(SETTINGS_ENV, str(tmp_path / "settings.ini"))
 
 
 @pytest.fixture
@@ -50,20 +43,6 @@ def demo_paths() -> tuple[Path, list[Path]]:
         return find_demo()
     except FileNotFoundError as exc:
         pytest.skip(f"demo assets missing: {exc}")
-
-
-@pytest.fixture
-def small_problem(tmp_path: Path) -> tuple[Path, list[Path]]:
-    """A full icosphere and two caps of it, written as OFF files."""
-    full = icosphere(subdivisions=2)
-    z = full.vertices[:, 2]
-    paths = [tmp_path / "full.off"]
-    write_off(paths[0], full.vertices, full.faces)
-    for i, mask in enumerate([z > 0.3, z < -0.3]):
-        part, _ = full.submesh(mask)
-        paths.append(tmp_path / f"part_{i}.off")
-        write_off(paths[-1], part.vertices, part.faces)
-    return paths[0], paths[1:]
 
 
 @pytest.fixture

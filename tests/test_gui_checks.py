@@ -2,25 +2,17 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 from PySide6.QtWidgets import QMessageBox
 
 from spfc_core.pipeline import MatchResult, PartResult
 from spfc_gui._qt.main_window import MainWindow
-from spfc_gui._qt.params import SETTINGS_ENV
 from spfc_gui.components import ProblemModel
 
 from .meshgen import icosphere
 
-pytestmark = pytest.mark.timeout(180)
-
-
-@pytest.fixture(autouse=True)
-def _private_settings(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setenv(SETTINGS_ENV, str(tmp_path / "settings.ini"))
+pytestmark = [pytest.mark.timeout(180), pytest.mark.usefixtures("private_settings")]
 
 
 @pytest.fixture

@@ -4,40 +4,20 @@ hint and all, undo, and the run getting the hints."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 from PySide6.QtCore import QPoint, Qt
 from PySide6.QtTest import QTest
 
 from spfc_gui._qt.hints_tool import HINTS_ACTOR
-from spfc_gui._qt.main_window import MainWindow
-from spfc_gui._qt.params import SETTINGS_ENV
-from spfc_gui.components import ProblemModel, load_shapes
 from spfc_gui.components.hints import BRUSH_RADII
 
-from .test_gui_basic import small_problem  # noqa: F401 (fixture)
-
-pytestmark = pytest.mark.timeout(180)
-
-
-@pytest.fixture(autouse=True)
-def _private_settings(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setenv(SETTINGS_ENV, str(tmp_path / "settings.ini"))
+pytestmark = [pytest.mark.timeout(180), pytest.mark.usefixtures("private_settings")]
 
 
 @pytest.fixture
-def window(qtbot, small_problem):  # noqa: F811 (the imported fixture)
-    full_path, part_paths = small_problem
-    shapes, _ = load_shapes([full_path, *part_paths])
-    model = ProblemModel()
-    model.set_problem(shapes[0], shapes[1:])
-    w = MainWindow(model)
-    qtbot.addWidget(w)
-    with qtbot.waitExposed(w):
-        w.show()
-    return w
+def window(small_window):
+    return small_window
 
 
 def _target(window, text: str):

@@ -45,7 +45,7 @@ from spfc_gui.solver_process import (
 from .meshgen import icosphere, write_off
 from .test_gui_basic import PNG_MAGIC, _assert_not_blank, _foreground, _to_array, _view_pixels
 
-pytestmark = pytest.mark.timeout(600)
+pytestmark = [pytest.mark.timeout(600), pytest.mark.usefixtures("private_settings")]
 
 RUN_TIMEOUT_S = 400
 CANCEL_LIMIT_S = 1.5  # cancel() -> worker done (the issue: "within about 1 s")
@@ -161,11 +161,6 @@ def errors(monkeypatch: pytest.MonkeyPatch) -> list[tuple[str, str]]:
 
     monkeypatch.setattr(QMessageBox, "critical", staticmethod(fake_critical))
     return calls
-
-
-@pytest.fixture(autouse=True)
-def _private_settings(tmp_path, monkeypatch):
-    monkeypatch.setenv(SETTINGS_ENV, str(tmp_path / "settings.ini"))
 
 
 # ---- the shared run ------------------------------------------------------------------------

@@ -10,7 +10,6 @@ a pin's marker selects it, the next pick moves it, Undo puts it back.
 from __future__ import annotations
 
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,20 +21,13 @@ from spfc_core.pins import Pin
 from spfc_core.pipeline import fast_test_config
 from spfc_gui._qt.inspection import COLUMNS
 from spfc_gui._qt.main_window import MainWindow
-from spfc_gui._qt.params import SETTINGS_ENV
-from spfc_gui.components import ProblemModel, load_shapes
+from spfc_gui.components import ProblemModel
 
 from .test_bench import capsule
-from .test_gui_basic import small_problem  # noqa: F401 (fixture)
 
-pytestmark = pytest.mark.timeout(600)
+pytestmark = [pytest.mark.timeout(600), pytest.mark.usefixtures("private_settings")]
 
 RUN_TIMEOUT_S = 300
-
-
-@pytest.fixture(autouse=True)
-def _private_settings(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setenv(SETTINGS_ENV, str(tmp_path / "settings.ini"))
 
 
 def _wait_end(window: MainWindow, outcomes: list[str], n: int) -> None:
@@ -147,16 +139,8 @@ def test_rematch_changes_only_that_part_and_appends_to_the_timeline(matched):
 
 
 @pytest.fixture
-def window(qtbot, small_problem):  # noqa: F811 (the imported fixture)
-    full_path, part_paths = small_problem
-    shapes, _ = load_shapes([full_path, *part_paths])
-    model = ProblemModel()
-    model.set_problem(shapes[0], shapes[1:])
-    w = MainWindow(model)
-    qtbot.addWidget(w)
-    with qtbot.waitExposed(w):
-        w.show()
-    return w
+def window(small_window):
+    return small_window
 
 
 def test_select_a_pin_and_move_it_then_undo(window):

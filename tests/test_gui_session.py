@@ -28,12 +28,7 @@ from spfc_gui.solver_process import evaluate_result
 from .meshgen import icosphere, write_off
 from .test_gui_basic import PNG_MAGIC, _assert_not_blank, _to_array
 
-pytestmark = pytest.mark.timeout(600)
-
-
-@pytest.fixture(autouse=True)
-def _private_settings(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setenv(SETTINGS_ENV, str(tmp_path / "settings.ini"))
+pytestmark = [pytest.mark.timeout(600), pytest.mark.usefixtures("private_settings")]
 
 
 @pytest.fixture
