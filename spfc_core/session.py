@@ -17,7 +17,10 @@ A session file is a zip archive of one JSON manifest and ``.npy`` arrays, nothin
 ``pins.npy``, ``hints.npy``, ``hints_null.npy``
     Ground truth, result arrays, per-vertex errors, the timeline's stacked frames, and the
     optional pins ``(n, 3)`` int64 (part, part vertex, full vertex) and region hints
-    ``(m, n_full)`` bool (one full-shape mask per part; ``hints_null`` (n_full,) "no part").
+    ``(m, n_full)`` bool (one full-shape mask per part; ``hints_null`` (n_full,) "no part"),
+    the app's current steering. The pins and hints the *result* was computed with are
+    ``result/pins.npy`` ``(n, 3)`` and ``result/hints.npy`` ``(n, 2)`` int64 (part or −1 =
+    "no part here", full vertex), checked on reading like user input.
 
 Reading never runs code from the file and fails with one :class:`~spfc_core.errors.InputError`
 naming the file and the problem: arrays are read with ``allow_pickle=False`` after their
@@ -361,6 +364,8 @@ def _result_entry(w: _Writer, result: MatchResult) -> dict:
     w.add("result/eta_null.npy", result.eta_null, np.float32)
     w.add("result/labels.npy", result.labels, np.int64)
     return {
+        "pins": _pins_member(w, "result/pins.npy", result.pins),
+        "hints": _hints_member(w, "result/hints.npy", result.hints),
         "parts": parts,
         "energies": result.energies,
         "timings": result.timings,
@@ -368,6 +373,21 @@ def _result_entry(w: _Writer, result: MatchResult) -> dict:
         "scale": result.scale,
         "working_resolution": result.working_resolution,
     }
+
+
+def _pins_member(w: _Writer, name: str, pins) -> str | None:
+    """The pins a result used as ``(n, 3)`` int64 (part, part vertex, full vertex)."""
+    if not pins:
+        return None
+    return w.add(name, np.array([tuple(p) for p in pins], np.int64).reshape(-1, 3), np.int64)
+
+
+def _hints_member(w: _Writer, name: str, hints) -> str | None:
+    """The hints a result used as ``(n, 2)`` int64 (part or −1 = "no part here", full vertex)."""
+    if not hints:
+        return None
+    rows = [(-1 if h.part is None else h.part, h.full_vertex) for h in hints]
+    return w.add(name, np.array(rows, np.int64).reshape(-1, 2), np.int64)
 
 
 def _evaluation_entry(w: _Writer, session: Session) -> dict | None:
@@ -636,7 +656,10 @@ def _read_result(r: ArchiveReader, entry: dict, full: Shape, parts: list[Shape])
     )
     scale = _get(r, entry, "scale", (int, float), "result")
     working = _get(r, entry, "working_resolution", dict, "result", optional=True)
+    pins, hints = _read_result_steering(r, entry, full, parts)
     return MatchResult(
+        pins=pins,
+        hints=hints,
         parts=results,
         eta_null=_check_finite(r, eta_null, "result eta_null").astype(np.float32),
         labels=labels.astype(np.int64),
@@ -646,6 +669,28 @@ def _read_result(r: ArchiveReader, entry: dict, full: Shape, parts: list[Shape])
         scale=float(scale),
         working_resolution=working,
     )
+
+
+def _read_result_steering(
+    r: ArchiveReader, entry: dict, full: Shape, parts: list[Shape]
+) -> tuple[list, list]:
+    """The pins and hints the result was computed with, checked like user input."""
+    from .hints import Hint, HintError, check_hints
+    from .pins import PinError, check_pins
+
+    pins: list = []
+    hints: list = []
+    try:
+        if _get(r, entry, "pins", str, "result", optional=True) is not None:
+            arr = r.array("result/pins.npy", _INT_KINDS, (None, 3), "result pins")
+            pins = check_pins(arr.tolist(), full, parts, source="result pins")
+        if _get(r, entry, "hints", str, "result", optional=True) is not None:
+            arr = r.array("result/hints.npy", _INT_KINDS, (None, 2), "result hints")
+            raw = [Hint(None if k < 0 else int(k), int(v)) for k, v in arr.tolist()]
+            hints = check_hints(raw, full, parts, source="result hints", pins=pins)
+    except (PinError, HintError) as exc:
+        r.fail(str(exc))
+    return pins, hints
 
 
 def _read_part_result(r: ArchiveReader, i: int, item: Any, full: Shape, part: Shape) -> PartResult:

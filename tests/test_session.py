@@ -18,6 +18,8 @@ from hypothesis import strategies as st
 from spfc_core import InputError, Shape
 from spfc_core import session as session_module
 from spfc_core.datasets import GroundTruth
+from spfc_core.hints import Hint
+from spfc_core.pins import Pin
 from spfc_core.pipeline import MatchResult, PartResult, fast_test_config
 from spfc_core.session import (
     MANIFEST,
@@ -73,6 +75,8 @@ def _result(full: Shape, parts: list[Shape], kept: list[np.ndarray]) -> MatchRes
         config=fast_test_config(),
         scale=0.25,
         working_resolution={"full": [n, n]},
+        pins=[Pin(0, 1, int(kept[0][1])), Pin(1, 0, int(kept[1][0]))],
+        hints=[Hint(0, int(kept[0][2])), Hint(None, int(np.flatnonzero(eta == 0)[0]))],
     )
 
 
@@ -152,6 +156,7 @@ def _assert_same_result(a: MatchResult, b: MatchResult) -> None:
     assert a.timings == b.timings and a.scale == b.scale
     assert a.working_resolution == b.working_resolution
     assert a.config == b.config
+    assert a.pins == b.pins and a.hints == b.hints  # what the result was computed with
 
 
 # ---- round trips ---------------------------------------------------------------------------
@@ -490,6 +495,18 @@ def test_bad_pins_are_refused(saved: Path) -> None:
     members = _members(saved)
     members["pins.npy"] = _npy(np.array([[5, 0, 0]]))
     _refused(_rewrite(saved, members), "pins (part)")
+
+
+def test_bad_result_pins_and_hints_are_refused(saved: Path) -> None:
+    members = _members(saved)
+    members["result/pins.npy"] = _npy(np.array([[0, 1, 10**6]]))
+    _refused(_rewrite(saved, members), "result pins", "out of range")
+    members = _members(saved)
+    members["result/hints.npy"] = _npy(np.array([[7, 0]]))
+    _refused(_rewrite(saved, members), "result hints", "unknown part 7")
+    members = _members(saved)
+    members["result/hints.npy"] = _npy(np.zeros((2, 3), np.int64))
+    _refused(_rewrite(saved, members), "result hints")
 
 
 # ---- fuzzing -------------------------------------------------------------------------------
