@@ -205,3 +205,18 @@ def check_finite(r: ArchiveReader, arr: NDArray, what: str) -> NDArray:
     if not np.isfinite(arr).all():
         r.fail(f"{what}: holds NaN or inf")
     return arr
+
+
+INT_KINDS, FLOAT_KINDS, BOOL_KINDS = "iu", "f", "b"
+"""numpy dtype kinds accepted for integer, float and boolean members."""
+
+
+class ArrayWriter:
+    """Collects the ``.npy`` members of an archive being written: ``add`` returns the name."""
+
+    def __init__(self) -> None:
+        self.arrays: dict[str, NDArray] = {}
+
+    def add(self, name: str, arr: NDArray, dtype: Any) -> str:
+        self.arrays[name] = np.asarray(arr, dtype=dtype)
+        return name
