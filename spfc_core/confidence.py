@@ -53,6 +53,8 @@ from numpy.typing import NDArray
 
 from .mesh import Shape
 
+FloatArray = NDArray[np.float64]
+
 log = logging.getLogger(__name__)
 
 #: A part whose confidence is below this is flagged ("check this part").
@@ -67,6 +69,7 @@ WEIGHTS: dict[str, float] = {
     "neighbours": 0.1 / 1.3,
     "continuity": 0.1 / 1.3,
     "isometry": 0.3 / 1.3,
+    "adjacency": 0.3 / 1.3,
 }
 
 
@@ -87,6 +90,9 @@ class ConfidenceScales:
     continuity_good, continuity_bad : float
     isometry_good, isometry_bad : float
         Excess geodesic distortion over the match's least distorted part (lower is better).
+    adjacency_good, adjacency_bad : float
+        Distance (units of sqrt(area(full))) between the images of the vertices a part shares
+        with a less suspicious neighbour (:func:`adjacency_disagreement`; lower is better).
     jump : float
         An edge "jumps" when its endpoints' images are further apart than ``jump`` times
         the mean edge length of the full shape plus the edge's own length.
@@ -107,6 +113,8 @@ class ConfidenceScales:
     continuity_bad: float = 0.8
     isometry_good: float = 0.05
     isometry_bad: float = 0.15
+    adjacency_good: float = 0.08
+    adjacency_bad: float = 0.25
     jump: float = 4.0
     floor: float = 0.02
 
@@ -223,6 +231,83 @@ def geodesic_distortion(part: Shape, full: Shape, p2p: NDArray, n_sources: int =
     return float(np.mean(np.minimum(np.abs(b[ok] - a[ok]) / a[ok], 1.0)))
 
 
+def shared_vertices(parts, tol: float = 1e-6) -> dict[tuple[int, int], tuple[NDArray, NDArray]]:
+    """Boundary vertices that two parts share in space: pieces cut from one scan.
+
+    Parameters
+    ----------
+    parts : sequence of Shape
+        In one coordinate frame (as given: the pieces of one scan keep their placement).
+    tol : float
+        Coincidence distance, relative to the diagonal of all parts' bounding box.
+
+    Returns
+    -------
+    dict
+        ``(i, j) -> (vi, vj)`` for ``i < j``: (s,) int64 vertex indices of part ``i`` and
+        part ``j`` at the same place; pairs that share nothing are absent.
+    """
+    from scipy.spatial import cKDTree
+
+    if len(parts) < 2:
+        return {}
+    pts = np.vstack([p.vertices for p in parts])
+    radius = float(tol) * float(np.linalg.norm(np.ptp(pts, axis=0)))
+    bnd = [np.asarray(p.boundary_vertices, dtype=np.int64) for p in parts]
+    trees = [cKDTree(p.vertices[b]) if len(b) else None for p, b in zip(parts, bnd, strict=True)]
+    out = {}
+    for i in range(len(parts)):
+        for j in range(i + 1, len(parts)):
+            if trees[i] is None or trees[j] is None:
+                continue
+            d, k = trees[j].query(parts[i].vertices[bnd[i]], distance_upper_bound=radius)
+            hit = np.isfinite(d)
+            if hit.any():
+                out[(i, j)] = (bnd[i][hit], bnd[j][k[hit]])
+    return out
+
+
+def adjacency_disagreement(
+    full: Shape,
+    parts,
+    maps: list[NDArray],
+    shared: dict | None = None,
+    n_samples: int = 16,
+    min_shared: int = 5,
+) -> FloatArray:
+    """How far apart two neighbouring parts map the points they share, (m, m) symmetric.
+
+    Pieces cut from one scan meet along their cuts; a vertex on a cut belongs to both, and
+    both maps must send it to the same place of the full shape. ``D[i, j]`` is the median
+    full-shape geodesic distance (edge graph, in units of sqrt(area(full))) between the two
+    parts' images of up to ``n_samples`` shared vertices (farthest-point samples of them);
+    ``nan`` where the parts share fewer than ``min_shared`` vertices (not neighbours, or
+    fragments given in their own frames).
+    """
+    from .localization import farthest_point_sampling
+    from .placement import edge_graph, graph_geodesics
+
+    m = len(parts)
+    out = np.full((m, m), np.nan)
+    shared = shared_vertices(parts) if shared is None else shared
+    if not shared or len(full.faces) == 0:
+        return out
+    graph = edge_graph(full)
+    unit = float(np.sqrt(full.area))
+    for (i, j), (vi, vj) in shared.items():
+        if len(vi) < min_shared:
+            continue
+        pick = farthest_point_sampling(parts[i].vertices[vi], min(int(n_samples), len(vi)))
+        a = np.asarray(maps[i], dtype=np.int64)[vi[pick]]
+        b = np.asarray(maps[j], dtype=np.int64)[vj[pick]]
+        ok = (a >= 0) & (b >= 0)
+        if not ok.any():
+            continue
+        d = graph_geodesics(graph, a[ok])[np.arange(ok.sum()), b[ok]]
+        out[i, j] = out[j, i] = float(np.median(d)) / unit
+    return out
+
+
 def confidence_signals(
     state,
     i: int,
@@ -330,15 +415,50 @@ def part_confidences(
         [geodesic_distortion(state.parts[i], state.full, p2p) for i, p2p in enumerate(maps)]
     )
     finite = distortion[np.isfinite(distortion)]
-    out = []
+    signals = []
     for i, p2p in enumerate(maps):
         raw, scores = confidence_signals(state, i, p2p, scales)
         if finite.size >= 2 and np.isfinite(distortion[i]):
             raw["isometry"] = float(distortion[i] - finite.min())
             scores["isometry"] = _ramp(raw["isometry"], sc.isometry_good, sc.isometry_bad, sc.floor)
+        signals.append((raw, scores))
+    blamed = blamed_disagreement(
+        adjacency_disagreement(state.full, list(state.parts)[: len(maps)], maps),
+        [combine(scores) for _, scores in signals],
+    )
+    out = []
+    for i, (raw, scores) in enumerate(signals):
+        if np.isfinite(blamed[i]):
+            raw["adjacency"] = float(blamed[i])
+            scores["adjacency"] = _ramp(
+                raw["adjacency"], sc.adjacency_good, sc.adjacency_bad, sc.floor
+            )
         conf = combine(scores)
         log.debug("part %d confidence %.3f; raw %s", i + 1, conf, raw)
         out.append((conf, scores))
+    return out
+
+
+def blamed_disagreement(disagreement: FloatArray, base: list[float]) -> FloatArray:
+    """Each part's share of its neighbours' disagreement, (m,) (``nan``: no neighbour).
+
+    A large ``D[i, j]`` says that part ``i`` or part ``j`` is wrong, not which one: it is
+    put on the part the other signals already trust less (``base``, the confidence without
+    this signal; ties blame both). A part's raw signal is the largest disagreement put on it,
+    0 when it has neighbours and none blames it.
+    """
+    m = len(base)
+    out = np.full(m, np.nan)
+    for i in range(m):
+        own = [
+            disagreement[i, j]
+            for j in range(m)
+            if j != i and np.isfinite(disagreement[i, j]) and base[i] <= base[j]
+        ]
+        if own:
+            out[i] = max(own)
+        elif np.isfinite(disagreement[i]).any():
+            out[i] = 0.0
     return out
 
 
@@ -351,6 +471,8 @@ __all__ = [
     "FLAG_THRESHOLD",
     "WEIGHTS",
     "ConfidenceScales",
+    "adjacency_disagreement",
+    "blamed_disagreement",
     "combine",
     "confidence_signals",
     "descriptor_ratio",
@@ -358,6 +480,7 @@ __all__ = [
     "geodesic_distortion",
     "image_coverage",
     "own_region_share",
+    "shared_vertices",
     "part_confidences",
     "weakest_signal",
 ]

@@ -8,9 +8,12 @@ import pytest
 import spfc_core.solver as solver_module
 from spfc_core.confidence import (
     FLAG_THRESHOLD,
+    adjacency_disagreement,
+    blamed_disagreement,
     combine,
     geodesic_distortion,
     part_confidences,
+    shared_vertices,
     weakest_signal,
 )
 from spfc_core.config import MatchConfig
@@ -143,3 +146,37 @@ def test_isometry_signal_compares_the_parts_distortions():
     assert c_bad < c_good
     ((_, single),) = part_confidences(two_part_state(full, part, gt), [gt])
     assert "isometry" not in single
+
+
+def cut_in_two(full):
+    """Two pieces of ``full`` split by a plane, sharing the vertices of their cut."""
+    from spfc_core.datasets.multipart import piece_faces_submesh
+
+    centre = full.vertices[full.faces].mean(axis=1)
+    a, ka = piece_faces_submesh(full, centre[:, 0] < 0.1, "left")
+    b, kb = piece_faces_submesh(full, centre[:, 0] >= 0.1, "right")
+    return [a, b], [ka.astype(np.int64), kb.astype(np.int64)]
+
+
+def test_adjacency_disagreement_sees_neighbours_that_disagree():
+    """Pieces of one scan share their cut: right maps send it to one place (D ~ 0), a piece
+    mapped elsewhere pulls it apart; the blame goes to the part trusted less."""
+    full, _ = asymmetric_problem()
+    parts, kept = cut_in_two(full)
+    shared = shared_vertices(parts)
+    assert list(shared) == [(0, 1)] and len(shared[(0, 1)][0]) >= 5
+    vi, vj = shared[(0, 1)]
+    np.testing.assert_allclose(parts[0].vertices[vi], parts[1].vertices[vj])
+    d_right = adjacency_disagreement(full, parts, kept)
+    assert d_right[0, 1] == pytest.approx(0.0, abs=1e-12) and np.isnan(d_right[0, 0])
+    v = full.vertices
+    mirrored = v[kept[1]] * np.array([-1.0, 1.0, 1.0])  # the right piece onto the left side
+    wrong = np.argmin(np.linalg.norm(v[None] - mirrored[:, None], axis=2), axis=1)
+    d_wrong = adjacency_disagreement(full, parts, [kept[0], wrong.astype(np.int64)])
+    assert d_wrong[0, 1] > 0.2
+    np.testing.assert_array_equal(blamed_disagreement(d_wrong, [0.9, 0.5]), [0.0, d_wrong[0, 1]])
+    both = blamed_disagreement(d_wrong, [0.7, 0.7])
+    assert both[0] == both[1] == d_wrong[0, 1]
+    moved = type(parts[1]).from_arrays(parts[1].vertices + 10.0, parts[1].faces, name="moved")
+    apart = [parts[0], moved]
+    assert np.isnan(adjacency_disagreement(full, apart, kept)).all()  # fragments in own frames
