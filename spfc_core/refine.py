@@ -37,15 +37,22 @@ PartRefiner = Callable[
 
 def target_region(state: SolverState, i: int, rings: int) -> NDArray | None:
     """Part i's localised region {η_i > 0.5} grown by ``rings`` rings, with its pins' full
-    vertices (None when empty)."""
+    vertices, within the part's allowed vertices (``state.allowed``: a re-match keeps the
+    map off the fixed parts' regions). None when empty and nothing bounds the part; a part
+    with an allowed mask falls back to that mask, never to the whole shape."""
+    allowed = state.allowed[i] if i < len(state.allowed) else None
     mask = state.full.grow(state.etas[i + 1] > 0.5, rings)
+    if allowed is not None:
+        mask &= allowed
     pins = getattr(state, "pins", None)
     if pins:
         mask[pins.targets[i]] = True
     hints = getattr(state, "hints", None)
     if hints:
         mask = hints.target(i, mask, state.full, state.parts)
-    return mask if mask.sum() >= 3 else None
+    if mask.sum() >= 3:
+        return mask
+    return allowed.copy() if allowed is not None and allowed.sum() >= 3 else None
 
 
 def icp_refine(

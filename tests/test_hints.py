@@ -216,10 +216,16 @@ def symmetric_problem():
 
 
 def _flipped_error_iou(full, gt, res):
+    """Share mapped to the wrong half, mean error along the axis, vertex-set IoU.
+
+    The capsule is also symmetric under rotations about its axis: no region hint (and no
+    intrinsic descriptor) can fix that rotation, which floating-point rounding picks (it
+    differs between BLAS kernels). The error is therefore measured along the axis (``z``),
+    the coordinate the top/bottom symmetry a hint resolves acts on."""
     v = full.vertices
     p2p = res.p2p[0]
     flipped = float(np.mean(np.sign(v[p2p, 2]) != np.sign(v[gt, 2])))
-    error = float(np.linalg.norm(v[p2p] - v[gt], axis=1).mean())
+    error = float(np.abs(v[p2p, 2] - v[gt, 2]).mean())
     # vertex-set IoU: the capsule's long band triangles give its rim vertices most of the
     # area, so an area-weighted IoU says little here
     truth = gt_region(full, gt, rings=0)
@@ -232,7 +238,7 @@ def test_unhinted_symmetric_problem_goes_wrong(symmetric_problem):
     full, part, gt = symmetric_problem
     res = match(full, [part], fast_test_config())
     flipped, error, iou = _flipped_error_iou(full, gt, res)
-    assert flipped > 0.5 and error > 1.5 and iou < 0.4  # measured 0.84, 2.36, 0.28
+    assert flipped > 0.5 and error > 1.5 and iou < 0.4  # measured 0.84, 1.97, 0.28
     assert res.hints == []
 
 
@@ -242,7 +248,7 @@ def test_one_brush_stroke_fixes_the_symmetric_problem(symmetric_problem):
     assert 10 < len(hints) < part.n_vertices // 4  # a dab, not the whole region
     res = match(full, [part], fast_test_config(), hints=hints)
     flipped, error, iou = _flipped_error_iou(full, gt, res)
-    assert flipped < 0.05 and error < 0.5 and iou > 0.75  # measured 0.00, 0.25, 0.86
+    assert flipped < 0.05 and error < 0.3 and iou > 0.75  # measured 0.00, 0.10-0.18, 0.86
     hinted = full.from_file_index(np.array([h.full_vertex for h in hints]))
     assert np.all(res.parts[0].eta[hinted] > 0.5)
     assert res.hints == hints

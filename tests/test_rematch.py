@@ -59,10 +59,11 @@ def test_rematch_improves_the_wrong_part_and_keeps_the_other(problem):
     for field in ("p2p", "p2p_solver", "eta", "C", "Q"):
         assert np.array_equal(getattr(after.parts[1], field), getattr(top_before, field))
     e_before, e_after = (_error(full, r.parts[0].p2p, gts[0]) for r in (before, after))
-    assert e_after < 0.6 * e_before  # measured 2.31 -> 1.20 (WKS, one outer iteration)
+    assert e_after < 0.6 * e_before  # measured 2.31 -> 0.40 (WKS)
     # the top stays occupied: the re-matched region lies off it, η_0 changes only off it
     taken = ~available_region(before, 0)
     assert taken.any() and not np.any(after.parts[0].eta[taken] > 0.5)
+    assert not taken[after.parts[0].p2p].any()  # nor does its map (the refinement's target)
     assert np.array_equal(after.eta_null[taken], before.eta_null[taken])
     assert after.parts[0].p2p.shape == (parts[0].n_vertices,)
     assert 0.0 <= after.parts[0].confidence <= 1.0
