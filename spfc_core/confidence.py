@@ -31,6 +31,12 @@ suspicious):
     The level of a correct map depends on the shapes (their poses and meshes), which the best
     part of the same match measures; with a single part there is no reference and the signal
     is left out.
+``adjacency``
+    Pieces cut from one scan share the vertices of their cuts (they are given in one frame);
+    both maps must send a shared vertex to the same place (:func:`adjacency_disagreement`).
+    A pair that disagrees says one of the two is wrong; the disagreement is put on the part
+    the other signals trust less (:func:`blamed_disagreement`). Left out for parts that share
+    no vertex with another (fragments given in their own frames, a single part).
 
 ``confidence = Π_j s_j^{w_j}`` with weights summing to 1 over the signals present (a weighted
 geometric mean), so one low signal lowers it. The scales that turn signals into scores and the
@@ -62,14 +68,14 @@ FLAG_THRESHOLD = 0.6
 
 #: Weights of the signals in the geometric mean (they sum to 1).
 WEIGHTS: dict[str, float] = {
-    "descriptor": 0.3 / 1.3,
-    "spectral": 0.25 / 1.3,
-    "coverage": 0.15 / 1.3,
-    "orientation": 0.1 / 1.3,
-    "neighbours": 0.1 / 1.3,
-    "continuity": 0.1 / 1.3,
-    "isometry": 0.3 / 1.3,
-    "adjacency": 0.3 / 1.3,
+    "descriptor": 0.3 / 1.6,
+    "spectral": 0.25 / 1.6,
+    "coverage": 0.15 / 1.6,
+    "orientation": 0.1 / 1.6,
+    "neighbours": 0.1 / 1.6,
+    "continuity": 0.1 / 1.6,
+    "isometry": 0.3 / 1.6,
+    "adjacency": 0.3 / 1.6,
 }
 
 
@@ -113,8 +119,8 @@ class ConfidenceScales:
     continuity_bad: float = 0.8
     isometry_good: float = 0.05
     isometry_bad: float = 0.15
-    adjacency_good: float = 0.08
-    adjacency_bad: float = 0.25
+    adjacency_good: float = 0.10
+    adjacency_bad: float = 0.30
     jump: float = 4.0
     floor: float = 0.02
 
