@@ -38,7 +38,7 @@ SIGNAL_SENTENCES = {
     "neighbours": "the part maps into a neighbour's region or the null segment",
     "continuity": "the map tears (neighbouring vertices land far apart)",
     "isometry": "the map bends the part's geodesic distances (a wrong region, or folded)",
-    "adjacency": "a neighbouring piece maps your shared cut elsewhere (one of the two is wrong)",
+    "adjacency": "this piece and a neighbour map their shared cut to different places",
 }
 """What a low score of each confidence signal means, for the warning's tooltip."""
 
