@@ -10,7 +10,6 @@ a pin's marker selects it, the next pick moves it, Undo puts it back.
 from __future__ import annotations
 
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,20 +21,13 @@ from spfc_core.pins import Pin
 from spfc_core.pipeline import fast_test_config
 from spfc_gui._qt.inspection import COLUMNS
 from spfc_gui._qt.main_window import MainWindow
-from spfc_gui._qt.params import SETTINGS_ENV
-from spfc_gui.components import ProblemModel, load_shapes
+from spfc_gui.components import ProblemModel
 
 from .test_bench import capsule
-from .test_gui_basic import small_problem  # noqa: F401 (fixture)
 
-pytestmark = pytest.mark.timeout(600)
+pytestmark = [pytest.mark.timeout(600), pytest.mark.usefixtures("private_settings")]
 
 RUN_TIMEOUT_S = 300
-
-
-@pytest.fixture(autouse=True)
-def _private_settings(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setenv(SETTINGS_ENV, str(tmp_path / "settings.ini"))
 
 
 def _wait_end(window: MainWindow, outcomes: list[str], n: int) -> None:
@@ -143,20 +135,34 @@ def test_rematch_changes_only_that_part_and_appends_to_the_timeline(matched):
     assert labels[-1].endswith("final result") and "re-match bottom" not in labels[-1]
 
 
+def test_rematch_uses_the_sessions_region_hints(matched):
+    window, outcomes, errors = matched
+    full = window.model.full
+    ids = np.asarray(window.model.gts[0].vertex_map)
+    small = ids[full.mass[ids] < np.median(full.mass[ids])][::8]  # fits in the part's area
+    here = np.zeros((2, full.n_vertices), dtype=bool)
+    here[0, small] = True
+    window.app_model.region_hints.restore(here, None)
+    try:
+        n = len(outcomes)
+        assert window.start_rematch(0)
+        _wait_end(window, outcomes, n + 1)
+        assert outcomes[-1] == "finished", errors
+        result = window.model.result
+        assert sorted(h.full_vertex for h in result.hints if h.part == 0) == sorted(
+            int(v) for v in full.to_file_index(small)
+        )
+        assert np.all(result.parts[0].eta[small] > 0.5)  # the hint holds the region there
+    finally:
+        window.app_model.region_hints.restore(None, None)
+
+
 # ---- moving pins -----------------------------------------------------------------------------
 
 
 @pytest.fixture
-def window(qtbot, small_problem):  # noqa: F811 (the imported fixture)
-    full_path, part_paths = small_problem
-    shapes, _ = load_shapes([full_path, *part_paths])
-    model = ProblemModel()
-    model.set_problem(shapes[0], shapes[1:])
-    w = MainWindow(model)
-    qtbot.addWidget(w)
-    with qtbot.waitExposed(w):
-        w.show()
-    return w
+def window(small_window):
+    return small_window
 
 
 def test_select_a_pin_and_move_it_then_undo(window):
