@@ -136,6 +136,10 @@ class SolverConfig(CheckedConfig):
         pairwise path is unchanged).
     proposal_geodesic_anchors : int
         Anchors per part.
+    proposal_geodesic_ensemble : tuple of int
+        Anchor counts of several placement runs whose densities are averaged per part
+        (:func:`spfc_core.placement.ensemble_placements`); empty (default) = one run with
+        ``proposal_geodesic_anchors``.
     proposal_geodesic_candidates : int
         Candidate full-shape places per anchor.
     proposal_geodesic_tolerance : float
@@ -151,6 +155,28 @@ class SolverConfig(CheckedConfig):
         How much better the vote region's spectrum must match before it replaces a placement
         (the spectrum prefers smoother regions, so 1 replaced good placements on the
         development split).
+    proposal_radius : {"fixed", "area", "boundary"}
+        SHOT radii of the votes and placements. ``"fixed"`` (default): every part uses
+        ``descriptors.shot_radius``. ``"area"`` / ``"boundary"``: per-part radii, a factor in
+        ``[proposal_radius_floor, 1]`` of the default that shrinks with the part's area or
+        with the share of its vertices near its boundary
+        (:func:`spfc_core.proposals.part_radius_factors`), so that the support of a small or
+        thin piece's descriptors reaches less over its cut. The data term keeps the default
+        descriptors.
+    proposal_radius_ref : float
+        ``"area"``: the area share of ``area(Y)`` from which a part keeps the default radius;
+        ``"boundary"``: the largest share of a part's vertices allowed within the radius of
+        its boundary.
+    proposal_radius_floor : float
+        Smallest radius factor.
+    proposal_adjacency : float
+        ``> 0``: parts placed with a consistency score below
+        ``proposal_adjacency_min_score`` (or not placed) have their initial density weighted
+        by ``exp(−d / (proposal_adjacency · sqrt(area(X_i))))``, ``d`` the graph distance to
+        the confidently placed parts' regions (:func:`spfc_core.proposals.adjacency_prior`:
+        all pieces come from one connected partial). 0 = off.
+    proposal_adjacency_min_score : float
+        Placement score from which a part counts as confidently placed.
     init_z : float
         |z| of the binary initial indicators (η = 0.95 / 0.05 for 1.5).
     q_maxiter_warm : int
@@ -206,11 +232,17 @@ class SolverConfig(CheckedConfig):
     proposal_geodesic: bool = True
     proposal_geodesic_min_parts: int = 2
     proposal_geodesic_anchors: int = 16
+    proposal_geodesic_ensemble: tuple[int, ...] = ()
     proposal_geodesic_candidates: int = 5
     proposal_geodesic_tolerance: float = 0.15
     proposal_geodesic_min_score: float = 0.3
     proposal_geodesic_fallback: bool = False
     proposal_geodesic_spectral_margin: float = 3.0
+    proposal_radius: Literal["fixed", "area", "boundary"] = "fixed"
+    proposal_radius_ref: float = 0.5
+    proposal_radius_floor: float = 0.5
+    proposal_adjacency: float = 0.0
+    proposal_adjacency_min_score: float = 0.5
     init_z: float = 1.5
     q_maxiter_warm: int = 30
     final_q_step: bool = True
@@ -247,11 +279,17 @@ class SolverConfig(CheckedConfig):
         "proposal_geodesic": flag(),
         "proposal_geodesic_min_parts": integer(1),
         "proposal_geodesic_anchors": integer(3),
+        "proposal_geodesic_ensemble": integers(3, allow_empty=True),
         "proposal_geodesic_candidates": integer(1),
         "proposal_geodesic_tolerance": real(0.0, lo_open=True),
         "proposal_geodesic_min_score": real(0.0, 1.0),
         "proposal_geodesic_fallback": flag(),
         "proposal_geodesic_spectral_margin": real(0.0, lo_open=True),
+        "proposal_radius": choice("fixed", "area", "boundary"),
+        "proposal_radius_ref": real(0.0, lo_open=True),
+        "proposal_radius_floor": real(0.0, 1.0, lo_open=True),
+        "proposal_adjacency": real(0.0),
+        "proposal_adjacency_min_score": real(0.0, 1.0),
         "init_z": real(0.0, lo_open=True),
         "q_maxiter_warm": integer(0),
         "final_q_step": flag(),

@@ -364,28 +364,73 @@ def place_part(
 def placement_densities(
     full: Shape,
     parts: list[Shape],
-    g: NDArray,
+    g: NDArray | list[NDArray],
     fs: list[NDArray],
     evals_full: NDArray,
     evecs_full: NDArray,
     heat_t: float = 0.01,
     check: Callable[[], None] | None = None,
+    margins: list[float] | None = None,
     **place_kw,
 ) -> list[list[tuple[Placement, FloatArray]]]:
     """Every part's placements (:func:`place_part`) with their map-image densities
     (:func:`~spfc_core.proposals.map_density`), shape (n,) each; ``check`` is called between
-    parts (raise from it to cancel)."""
-    from .proposals import map_density
+    parts (raise from it to cancel).
+
+    ``g`` is the full shape's descriptors or one array per part
+    (:func:`~spfc_core.proposals.per_part`); ``margins``, one anchor margin per part,
+    overrides ``place_kw["margin"]`` (per-part descriptor radii)."""
+    from .proposals import map_density, per_part
 
     check = check or (lambda: None)
     graph = edge_graph(full)
     out = []
-    for part, f in zip(parts, fs, strict=True):
+    gs = per_part(g, len(parts))
+    for i, (part, gi, f) in enumerate(zip(parts, gs, fs, strict=True)):
         check()
         hyps = []
-        for pl in place_part(full, part, g, f, graph, **place_kw):
+        kw = dict(place_kw)
+        if margins is not None:
+            kw["margin"] = float(margins[i])
+        for pl in place_part(full, part, gi, f, graph, **kw):
             hyps.append((pl, map_density(full, part, pl.p2p, evals_full, evecs_full, heat_t)))
         out.append(hyps)
+    return out
+
+
+def ensemble_placements(
+    runs: list[list[list[tuple[Placement, FloatArray]]]], min_score: float
+) -> list[tuple[Placement, FloatArray] | None]:
+    """Combine the placements of several runs (e.g. different anchor counts) per part.
+
+    One placement is a discrete choice of anchor matches, and a different anchor count can
+    flip it; the mean of the runs' densities keeps what most runs agree on. For every part
+    the best placement of every run (:func:`placement_densities`, first hypothesis) that
+    scores at least ``min_score`` takes part; the part's density is their mean, and its
+    placement is the one whose density correlates best with that mean (the medoid).
+
+    Parameters
+    ----------
+    runs : list over runs of :func:`placement_densities` results
+    min_score : float
+
+    Returns
+    -------
+    list of (Placement, (n,) ndarray) or None
+        Per part; ``None`` where no run placed it well enough.
+    """
+    if not runs:
+        return []
+    m = len(runs[0])
+    out: list[tuple[Placement, FloatArray] | None] = []
+    for i in range(m):
+        good = [r[i][0] for r in runs if r[i] and r[i][0][0].score >= min_score]
+        if not good:
+            out.append(None)
+            continue
+        mean = np.mean([d for _, d in good], axis=0)
+        corr = [float(np.dot(d - d.mean(), mean - mean.mean())) for _, d in good]
+        out.append((good[int(np.argmax(corr))][0], mean))
     return out
 
 
@@ -447,4 +492,5 @@ __all__ = [
     "landmark_map",
     "place_part",
     "placement_densities",
+    "ensemble_placements",
 ]

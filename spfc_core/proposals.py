@@ -39,6 +39,148 @@ from .mesh import Shape
 
 FloatArray = NDArray[np.float64]
 
+#: Radius factors of :func:`part_radius_factors` are rounded to multiples of this, so that a
+#: problem needs few full-shape SHOT computations.
+RADIUS_STEP = 0.125
+
+
+def part_radius_factors(
+    full: Shape,
+    parts: Sequence[Shape],
+    mode: str,
+    ref: float,
+    floor: float,
+    base_radius: float | None = None,
+) -> list[float]:
+    """SHOT support radius of every part's localisation descriptors, as a factor of the
+    default radius, rounded to a multiple of :data:`RADIUS_STEP` within ``[floor, 1]``.
+
+    A small or thin piece is mostly boundary at the default radius: the support of its
+    descriptors reaches over the cut, and they no longer match the full shape's. A radius
+    that shrinks with the piece keeps more of them intact.
+
+    * ``"area"``: ``sqrt(area(X_i) / (ref · area(Y)))``: pieces of at least the share ``ref``
+      of the full shape's area keep the default radius.
+    * ``"boundary"``: the largest factor at which at most the share ``ref`` of the piece's
+      vertices lie within ``factor · base_radius`` of its boundary (graph distance), the
+      vertices whose descriptors the cut corrupts.
+    * ``"fixed"``: 1 for every part.
+
+    Parameters
+    ----------
+    full : Shape
+    parts : sequence of Shape
+        In the same units as ``full``.
+    mode : {"fixed", "area", "boundary"}
+    ref : float
+        Reference area share (``"area"``) or boundary share (``"boundary"``), > 0.
+    floor : float
+        Smallest factor, in (0, 1].
+    base_radius : float, optional
+        The default SHOT radius (``"boundary"``; default ``0.05 · sqrt(area(full))``).
+
+    Returns
+    -------
+    list of float
+        One factor per part.
+    """
+    if not 0 < floor <= 1 or ref <= 0:
+        raise InputError("part_radius_factors", "needs 0 < floor <= 1 and ref > 0")
+    if mode not in ("fixed", "area", "boundary"):
+        raise InputError("part_radius_factors", f"unknown mode {mode!r}")
+    grid = np.arange(1.0, floor - 1e-9, -RADIUS_STEP)
+    grid = np.append(grid, floor) if grid[-1] > floor + 1e-9 else grid
+    out = []
+    for p in parts:
+        if mode == "fixed":
+            out.append(1.0)
+        elif mode == "area":
+            raw = float(np.sqrt(p.area / (ref * full.area)))
+            q = round(min(max(raw, floor), 1.0) / RADIUS_STEP) * RADIUS_STEP
+            out.append(float(min(max(q, floor), 1.0)))
+        else:
+            out.append(_boundary_factor(p, grid, ref, base_radius or 0.05 * np.sqrt(full.area)))
+    return out
+
+
+def _boundary_factor(part: Shape, grid: NDArray, share: float, base_radius: float) -> float:
+    """The largest factor of ``grid`` (decreasing) at which at most ``share`` of the part's
+    vertices lie within ``factor · base_radius`` of its boundary; the last one otherwise."""
+    from .placement import edge_graph, graph_geodesics
+
+    bnd = part.boundary_vertices
+    if len(bnd) == 0:
+        return float(grid[0])
+    to_bnd = graph_geodesics(edge_graph(part), bnd, limit=float(base_radius)).min(axis=0)
+    for fac in grid:
+        if float(np.mean(to_bnd < fac * base_radius)) <= share:
+            return float(fac)
+    return float(grid[-1])
+
+
+def localisation_descriptors(
+    full: Shape,
+    parts: Sequence[Shape],
+    g: NDArray,
+    fs: Sequence[NDArray],
+    cfg,
+    factors: Sequence[float],
+) -> tuple[list[NDArray], list[NDArray]]:
+    """SHOT descriptors for the votes and placements at per-part radii.
+
+    Part ``i`` is described at ``factors[i] ·`` :func:`~spfc_core.descriptors.shot_radius`
+    (:func:`part_radius_factors`); the full shape once per distinct factor. Factor 1 reuses
+    ``g`` and ``fs`` (the data term's descriptors).
+
+    Parameters
+    ----------
+    full : Shape
+    parts : sequence of Shape
+    g : (n, d) ndarray
+    fs : sequence of (n_i, d) ndarray
+        The descriptors at the default radius.
+    cfg : DescriptorConfig
+        SHOT settings (``kind`` must be ``"shot"``).
+    factors : sequence of float
+
+    Returns
+    -------
+    gs : list of (n, d) ndarray
+        Full-shape descriptors per part (the same array for equal factors).
+    fs : list of (n_i, d) ndarray
+    """
+    from . import descriptors as dsc
+    from .pointcloud import part_shot_oriented
+
+    if cfg.kind != "shot":
+        raise InputError("descriptors.kind", "per-part radii need SHOT descriptors")
+    base = dsc.shot_radius(full, cfg.shot_radius)
+    by_factor: dict[float, NDArray] = {1.0: np.asarray(g)}
+    gs, out_f = [], []
+    for part, f, fac in zip(parts, fs, factors, strict=True):
+        fac = float(fac)
+        if fac == 1.0:
+            gs.append(by_factor[1.0])
+            out_f.append(np.asarray(f))
+            continue
+        kw = dict(radius=base * fac, n_bins=cfg.shot_bins, variant=cfg.shot_variant)
+        if fac not in by_factor:
+            by_factor[fac] = dsc.shot(full, **kw)
+        gs.append(by_factor[fac])
+        out_f.append(part_shot_oriented(part, by_factor[fac], **kw))
+    return gs, out_f
+
+
+def per_part(g: NDArray | Sequence[NDArray], m: int) -> list[NDArray]:
+    """Full-shape descriptors for each of ``m`` parts: one (n, d) array shared by all, or a
+    sequence of ``m`` arrays (per-part localisation descriptors) given as is."""
+    if isinstance(g, np.ndarray):
+        return [g] * m
+    g = list(g)
+    if len(g) != m:
+        raise InputError("descriptors", f"got {len(g)} full-shape descriptor sets for {m} parts")
+    return g
+
 
 def vote_density(
     full: Shape,
@@ -206,6 +348,72 @@ def independent_masks(
     return out
 
 
+def adjacency_prior(
+    full: Shape,
+    parts: Sequence[Shape],
+    scores: NDArray,
+    confidence: Sequence[float],
+    min_confidence: float,
+    bandwidth: float,
+    mask_of: Callable[[NDArray], NDArray] | None = None,
+) -> tuple[FloatArray, list[int]]:
+    """Pull the weakly placed parts next to the confidently placed ones.
+
+    All pieces are cut from one connected partial, so every part's region lies near the
+    others'. Where some parts are placed confidently (``confidence ≥ min_confidence``) and
+    others are not, a weak part's density is multiplied by ``exp(−d(v) / (bandwidth ·
+    sqrt(area(X_i))))``, ``d`` the graph distance of ``v`` to the confident parts' regions
+    (their competitive regions from ``scores``): its votes far from the rest of the
+    partial (another limb, the mirror side) lose to those near it.
+
+    Parameters
+    ----------
+    full : Shape
+    parts : sequence of Shape
+    scores : (m, n) ndarray
+        Densities.
+    confidence : sequence of float
+        Per part, e.g. its placement's consistency score (0 = none).
+    min_confidence : float
+    bandwidth : float
+        Decay length in units of ``sqrt(area(X_i))``.
+    mask_of : callable, optional
+        ``scores → (m, n) masks`` (default: :func:`regions_from_scores` with the parts'
+        areas).
+
+    Returns
+    -------
+    scores : (m, n) ndarray
+        A copy, the weak parts' rows weighted.
+    weak : list of int
+        The parts that were weighted.
+    """
+    from scipy.sparse.csgraph import dijkstra
+
+    from .placement import edge_graph
+
+    s = np.array(scores, dtype=np.float64)
+    conf = np.asarray(confidence, dtype=np.float64)
+    strong = conf >= min_confidence
+    weak = [i for i in range(len(parts)) if not strong[i]]
+    if not weak or not strong.any():
+        return s, []
+    if mask_of is None:
+        areas = np.array([p.area for p in parts])
+        masks = regions_from_scores(s, areas, full.mass)
+    else:
+        masks = mask_of(s)
+    src = np.flatnonzero(masks[strong].any(axis=0))
+    if len(src) == 0:
+        return s, []
+    d = dijkstra(edge_graph(full), directed=False, indices=src, min_only=True)
+    d = np.where(np.isfinite(d), d, np.inf)  # other components: weight 0
+    for i in weak:
+        h = float(bandwidth) * float(np.sqrt(parts[i].area)) + 1e-12
+        s[i] *= np.exp(-d / h)
+    return s, weak
+
+
 def labels_to_masks(labels: NDArray, m: int) -> NDArray[np.bool_]:
     """(n,) labels (0 = null) → (m, n) part masks."""
     return np.asarray(labels)[None, :] == np.arange(1, m + 1)[:, None]
@@ -214,7 +422,7 @@ def labels_to_masks(labels: NDArray, m: int) -> NDArray[np.bool_]:
 def propose_regions(
     full: Shape,
     parts: list[Shape],
-    g: NDArray,
+    g: NDArray | Sequence[NDArray],
     fs: list[NDArray],
     evals_full: NDArray,
     evecs_full: NDArray,
@@ -224,7 +432,8 @@ def propose_regions(
     joint: bool = True,
     area_factor: float = 1.0,
 ) -> tuple[NDArray[np.bool_], FloatArray]:
-    """Descriptor-vote region proposals for all parts.
+    """Descriptor-vote region proposals for all parts (``g``: the full shape's descriptors,
+    or one array per part, :func:`per_part`).
 
     Returns
     -------
@@ -235,8 +444,8 @@ def propose_regions(
     """
     scores = np.array(
         [
-            vote_density(full, p, g, f, evals_full, evecs_full, knn, heat_t)
-            for p, f in zip(parts, fs, strict=True)
+            vote_density(full, p, gi, f, evals_full, evecs_full, knn, heat_t)
+            for p, gi, f in zip(parts, per_part(g, len(parts)), fs, strict=True)
         ]
     )
     return regions_from_scores(
@@ -247,7 +456,7 @@ def propose_regions(
 def select_regions(
     full: Shape,
     parts: list[Shape],
-    g: NDArray,
+    g: NDArray | Sequence[NDArray],
     fs: list[NDArray],
     evals_full: NDArray,
     evecs_full: NDArray,
@@ -271,6 +480,8 @@ def select_regions(
 
     Parameters
     ----------
+    g : (n, d) ndarray or sequence of them
+        The full shape's descriptors, or one array per part (:func:`per_part`).
     part_spectra : list of (k,) ndarray or None
         Dirichlet eigenvalues of every part.
     knns, heat_ts : sequence
@@ -294,9 +505,9 @@ def select_regions(
     check = check or (lambda: None)
     max_k = max(k for k, _ in settings)
     neighbours = []
-    for f in fs:
+    for gi, f in zip(per_part(g, len(parts)), fs, strict=True):
         check()
-        neighbours.append(descriptor_neighbours(g, f, max_k))
+        neighbours.append(descriptor_neighbours(gi, f, max_k))
     areas = np.array([p.area for p in parts])
     m = len(parts)
     best = [np.inf] * m
@@ -342,6 +553,11 @@ def regions_from_scores(
 
 
 __all__ = [
+    "RADIUS_STEP",
+    "part_radius_factors",
+    "per_part",
+    "adjacency_prior",
+    "localisation_descriptors",
     "map_density",
     "vote_density",
     "competitive_labels",

@@ -273,7 +273,8 @@ def proposal_Z(
     ``check`` is called between steps (raises to cancel)."""
     from .proposals import propose_regions, regions_from_scores, select_regions
 
-    placed = _geodesic_placements(state, G, F, cfg, check)
+    G, F, factors = _localisation_descriptors(state, G, F, cfg)
+    placed = _geodesic_placements(state, G, F, cfg, check, factors)
     select = (
         cfg.proposal_select and cfg.gamma1 > 0 and len(state.parts) >= cfg.proposal_select_min_parts
     )
@@ -281,8 +282,9 @@ def proposal_Z(
     areas = np.array([p.area for p in state.parts])
     if placed is not None and all(p is not None for p in placed) and not fallback:
         scores = np.array(placed)
-        state.proposal_scores = scores
         masks = regions_from_scores(scores, areas, state.full.mass, joint=cfg.joint)
+        scores, masks = _adjacency(state, scores, masks, cfg)
+        state.proposal_scores = scores
         return _masks_to_Z(masks, cfg.init_z)
     spectra: list[NDArray | None] = []
     if select:
@@ -337,46 +339,110 @@ def proposal_Z(
                 state.proposal_placements[i] = None
             if dropped:
                 masks = regions_from_scores(scores, areas, state.full.mass, joint=cfg.joint)
+    scores, masks = _adjacency(state, scores, masks, cfg)
     state.proposal_scores = scores
     return _masks_to_Z(masks, cfg.init_z)
 
 
+def _adjacency(
+    state: SolverState, scores: NDArray, masks: NDArray, cfg: SolverConfig
+) -> tuple[NDArray, NDArray]:
+    """``proposal_adjacency``: the weakly placed parts' densities pulled next to the
+    confidently placed parts' regions (:func:`~spfc_core.proposals.adjacency_prior`)."""
+    if cfg.proposal_adjacency <= 0 or not state.proposal_placements or len(state.parts) < 2:
+        return scores, masks
+    from .proposals import adjacency_prior, regions_from_scores
+
+    conf = [0.0 if p is None else float(p.score) for p in state.proposal_placements]
+    areas = np.array([p.area for p in state.parts])
+    new, weak = adjacency_prior(
+        state.full,
+        state.parts,
+        scores,
+        conf,
+        cfg.proposal_adjacency_min_score,
+        cfg.proposal_adjacency,
+        mask_of=lambda s: regions_from_scores(s, areas, state.full.mass, joint=cfg.joint),
+    )
+    if not weak:
+        return scores, masks
+    log.debug("adjacency prior on parts %s (placement scores %s)", weak, conf)
+    return new, regions_from_scores(new, areas, state.full.mass, joint=cfg.joint)
+
+
+def _localisation_descriptors(
+    state: SolverState, G: NDArray, F: list[NDArray], cfg: SolverConfig
+) -> tuple[NDArray | list[NDArray], list[NDArray], list[float]]:
+    """The votes' and placements' descriptors: ``G``, ``F`` unchanged (factors 1), or with
+    ``proposal_radius`` other than ``"fixed"`` SHOT at per-part radii
+    (:func:`~spfc_core.proposals.part_radius_factors`)."""
+    m = len(state.parts)
+    if cfg.proposal_radius == "fixed" or cfg.descriptors.kind != "shot":
+        return G, F, [1.0] * m
+    from .descriptors import shot_radius
+    from .proposals import localisation_descriptors, part_radius_factors
+
+    factors = part_radius_factors(
+        state.full,
+        state.parts,
+        cfg.proposal_radius,
+        cfg.proposal_radius_ref,
+        cfg.proposal_radius_floor,
+        shot_radius(state.full, cfg.descriptors.shot_radius),
+    )
+    log.debug("localisation SHOT radius factors per part: %s", factors)
+    if all(f == 1.0 for f in factors):
+        return G, F, factors
+    gs, fs = localisation_descriptors(state.full, state.parts, G, F, cfg.descriptors, factors)
+    return gs, fs, factors
+
+
 def _geodesic_placements(
     state: SolverState,
-    G: NDArray,
+    G: NDArray | list[NDArray],
     F: list[NDArray],
     cfg: SolverConfig,
     check: Callable[[], None] | None,
+    factors: list[float] | None = None,
 ) -> list[NDArray | None] | None:
     """Map-image density of every part's geodesically consistent placement
     (:mod:`spfc_core.placement`), ``None`` for a part without a placement scoring at least
     ``proposal_geodesic_min_score``; ``None`` altogether when the placement is off."""
     if not cfg.proposal_geodesic or len(state.parts) < cfg.proposal_geodesic_min_parts:
         return None
-    from .placement import placement_densities
+    from .placement import ensemble_placements, placement_densities
 
-    hyps = placement_densities(
-        state.full,
-        state.parts,
-        G,
-        F,
-        state.evals_full,
-        state.evecs_full,
-        heat_t=cfg.proposal_heat_t,
-        check=check,
-        n_anchors=cfg.proposal_geodesic_anchors,
-        n_candidates=cfg.proposal_geodesic_candidates,
-        knn=cfg.proposal_knn,
-        margin=cfg.descriptors.shot_radius * float(np.sqrt(state.full.area)),
-        rel_tol=cfg.proposal_geodesic_tolerance,
+    counts = tuple(cfg.proposal_geodesic_ensemble) or (cfg.proposal_geodesic_anchors,)
+    runs = []
+    for count in counts:
+        runs.append(
+            placement_densities(
+                state.full,
+                state.parts,
+                G,
+                F,
+                state.evals_full,
+                state.evecs_full,
+                heat_t=cfg.proposal_heat_t,
+                check=check,
+                n_anchors=int(count),
+                n_candidates=cfg.proposal_geodesic_candidates,
+                knn=cfg.proposal_knn,
+                margins=[
+                    f * cfg.descriptors.shot_radius * float(np.sqrt(state.full.area))
+                    for f in (factors or [1.0] * len(state.parts))
+                ],
+                rel_tol=cfg.proposal_geodesic_tolerance,
+            )
+        )
+    combined = ensemble_placements(runs, cfg.proposal_geodesic_min_score)
+    out: list[NDArray | None] = [None if c is None else c[1] for c in combined]
+    state.proposal_placements = [None if c is None else c[0] for c in combined]
+    log.debug(
+        "geodesic placement scores (anchors %s): %s",
+        counts,
+        [[h[0][0].score if h else None for h in r] for r in runs],
     )
-    out: list[NDArray | None] = []
-    state.proposal_placements = []
-    for h in hyps:
-        ok = bool(h) and h[0][0].score >= cfg.proposal_geodesic_min_score
-        out.append(h[0][1] if ok else None)
-        state.proposal_placements.append(h[0][0] if ok else None)
-    log.debug("geodesic placement scores: %s", [h[0][0].score if h else None for h in hyps])
     return out
 
 

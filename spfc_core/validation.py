@@ -154,12 +154,15 @@ def optional(rule: Rule, meaning: str = "") -> Rule:
     )
 
 
-def integers(lo: int) -> Rule:
-    """A non-empty list (or tuple) of integers ``>= lo``, stored as a tuple."""
+def integers(lo: int, allow_empty: bool = False) -> Rule:
+    """A non-empty (or, with ``allow_empty``, any) list or tuple of integers ``>= lo``,
+    stored as a tuple."""
     return Rule(
-        f"a non-empty list of integers >= {lo}",
+        f"a list of integers >= {lo}" if allow_empty else f"a non-empty list of integers >= {lo}",
         lambda v: (
-            isinstance(v, list | tuple) and bool(v) and all(_is_int(x) and x >= lo for x in v)
+            isinstance(v, list | tuple)
+            and (allow_empty or bool(v))
+            and all(_is_int(x) and x >= lo for x in v)
         ),
         lambda v: tuple(int(x) for x in v),
     )
