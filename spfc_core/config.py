@@ -140,8 +140,11 @@ class SolverConfig(CheckedConfig):
         Anchor counts of several placement runs whose densities are averaged per part
         (:func:`spfc_core.placement.ensemble_placements`: one run's placement is a fragile
         discrete choice that another anchor count can flip); empty = one run with
-        ``proposal_geodesic_anchors``. Default ``(12, 16, 20, 24, 32)``, chosen on the
-        development split (cuts m = 3, ``--refine none``: cat 0.825 → 0.851 mean IoU).
+        ``proposal_geodesic_anchors`` (default). ``(12, 16, 20, 24, 32)`` raised the
+        development split's cuts m = 3 IoU (``--refine none``: cat 0.825 → 0.851, 7 other
+        classes 0.863 → 0.869) at ~5 CPU s more per problem, but on a near-symmetric
+        two-piece capsule (WKS) the mean of runs that disagree blurs a correct placement
+        (tests/test_rematch.py); opt-in until that is resolved.
     proposal_geodesic_candidates : int
         Candidate full-shape places per anchor.
     proposal_geodesic_tolerance : float
@@ -234,7 +237,7 @@ class SolverConfig(CheckedConfig):
     proposal_geodesic: bool = True
     proposal_geodesic_min_parts: int = 2
     proposal_geodesic_anchors: int = 16
-    proposal_geodesic_ensemble: tuple[int, ...] = (12, 16, 20, 24, 32)
+    proposal_geodesic_ensemble: tuple[int, ...] = ()
     proposal_geodesic_candidates: int = 5
     proposal_geodesic_tolerance: float = 0.15
     proposal_geodesic_min_score: float = 0.3

@@ -118,14 +118,8 @@ def generated():
 
 
 def test_generated_problem_broken_solver_fails(generated, shuffled_descriptors) -> None:
-    # one placement run (the previous default): measured 0.382 (0.249 without placements)
-    single = dataclasses.replace(_cheap_config(), proposal_geodesic_ensemble=())
-    state = solve(generated.full, generated.parts, single)
-    assert _mean_iou(generated, state) < 0.5
-    # the default ensemble of 5 placement runs: measured 0.601 (0.931 with the true
-    # descriptors); the regression floor (test_localisation_regression) is 0.87
     state = solve(generated.full, generated.parts, _cheap_config())
-    assert _mean_iou(generated, state) < 0.7
+    assert _mean_iou(generated, state) < 0.5  # measured: 0.382 (0.249 without placements)
 
 
 def test_callback_and_shapes(generated) -> None:
