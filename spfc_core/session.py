@@ -411,6 +411,8 @@ def read_session(path: str | Path) -> Session:
         raise InputError(p, f"is not a session file (not a readable zip archive: {exc})") from None
     except (zlib.error, EOFError) as exc:
         raise InputError(p, f"is damaged (a member cannot be decompressed: {exc})") from None
+    except UnicodeDecodeError as exc:  # zipfile decodes the member names it lists
+        raise InputError(p, f"is damaged (a member name is not valid UTF-8: {exc})") from None
     except NotImplementedError as exc:
         raise InputError(p, f"uses an unsupported zip feature ({exc})") from None
     except RuntimeError as exc:  # encrypted members

@@ -477,6 +477,17 @@ def test_unsafe_member_paths(saved: Path, name: str) -> None:
     _refused(_rewrite(saved, members), "unsafe path")
 
 
+def test_a_member_name_that_is_not_utf8(saved: Path) -> None:
+    """A damaged name of a member flagged UTF-8 (zipfile decodes it on opening; found by the
+    fuzz test below)."""
+    data = bytearray(saved.read_bytes())
+    at = data.rfind(b"PK\x01\x02")  # the last member's central directory entry
+    data[at + 9] |= 0x08  # general-purpose flag bit 11: the name is UTF-8
+    data[at + 46] = 0xCD  # its first name byte: a lead byte without continuation
+    saved.write_bytes(bytes(data))
+    _refused(saved, "is damaged", "not valid UTF-8")
+
+
 def test_a_duplicate_member(saved: Path) -> None:
     members = list(_members(saved).items())
     members.append(("result/labels.npy", _npy(np.zeros(3, np.int64))))
