@@ -105,6 +105,17 @@ def pinned_proposal_Z(state: SolverState, cfg: SolverConfig) -> NDArray:
     return masks_to_Z(masks, cfg.init_z)
 
 
+def pinned_pointmap(state: SolverState, i: int, region: NDArray | None) -> NDArray:
+    """Part ``i``'s nearest-neighbour map in the solver's bases into ``region`` (None =
+    anywhere), its pins imposed."""
+    p2p = pointmap_from_q(
+        state.Q[i], state.evecs_parts[i], state.evecs_full, state.r[i], target_mask=region
+    )
+    if state.pins:
+        p2p[state.pins.rows[i]] = state.pins.targets[i]
+    return p2p
+
+
 def relocalised_Z(state: SolverState, cfg: SolverConfig, cancel=None) -> NDArray:
     """Z from the image of the current point maps (PFM re-initialises its v-step from the
     indicator transported by the current map; this is the sharp, point-map version): every
@@ -130,11 +141,7 @@ def relocalised_Z(state: SolverState, cfg: SolverConfig, cancel=None) -> NDArray
                 region[pins.targets[i]] = True
         if region.sum() < 3:
             region = None
-        p2p = pointmap_from_q(
-            state.Q[i], state.evecs_parts[i], state.evecs_full, state.r[i], target_mask=region
-        )
-        if pins:
-            p2p[pins.rows[i]] = pins.targets[i]
+        p2p = pinned_pointmap(state, i, region)
         if cfg.reloc_zoomout:
             p2p = upsampled_map(state, i, p2p, region, cfg, cancel)
         scores.append(

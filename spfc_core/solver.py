@@ -42,7 +42,6 @@ from .dataterm import (
     full_coefficients,
     functional_map_from_q,
     part_coefficients,
-    pointmap_from_q,
 )
 from .errors import Cancelled, InputError
 from .hints import HintSet
@@ -50,7 +49,7 @@ from .madmm import solve_q
 from .mesh import Shape, normalize_together
 from .pins import PinSet
 from .progress import Reporter
-from .relocalise import masks_to_Z, pinned_proposal_Z, relocalised_Z
+from .relocalise import masks_to_Z, pinned_pointmap, pinned_proposal_Z, relocalised_Z
 
 log = logging.getLogger(__name__)
 
@@ -787,12 +786,7 @@ def final_maps(state: SolverState) -> tuple[list[NDArray], list[NDArray]]:
             region = hints.target(i, region, state.full, state.parts)
         if region.sum() < 3:
             region = None
-        p2p = pointmap_from_q(
-            state.Q[i], state.evecs_parts[i], state.evecs_full, state.r[i], target_mask=region
-        )
-        if pins:
-            p2p[pins.rows[i]] = pins.targets[i]
-        maps.append(p2p)
+        maps.append(pinned_pointmap(state, i, region))
         fmaps.append(functional_map_from_q(state.Q[i]))
     return maps, fmaps
 
